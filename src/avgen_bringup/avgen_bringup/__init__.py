@@ -1,0 +1,1 @@
+"""Bringup of AV-GeN."""

@@ -1,0 +1,1 @@
+"""Planner of AV-GeN."""

@@ -1,0 +1,1 @@
+"""Simulator core of AV-GeN."""

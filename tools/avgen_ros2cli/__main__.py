@@ -1,0 +1,3 @@
+from avgen_ros2cli.cli import main
+
+raise SystemExit(main())

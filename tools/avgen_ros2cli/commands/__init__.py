@@ -1,0 +1,1 @@
+"""Commands of the ``ros2`` tool (one module or package each)."""

@@ -1,0 +1,40 @@
+"""Run a package specific executable"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import signal
+import subprocess
+
+from avgen_ros2cli.api.packages import MultipleExecutables, PackageNotFound, executable_path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--prefix",
+        help="Prefix command, which should go before the executable. Command must be wrapped in "
+        "quotes if it contains spaces (e.g. --prefix 'gdb -ex run --args').",
+    )
+    parser.add_argument("package_name", help="Name of the ROS package")
+    parser.add_argument("executable_name", help="Name of the executable")
+    parser.add_argument("argv", nargs=argparse.REMAINDER, help="Pass arbitrary arguments to the executable")
+
+
+def main(args: argparse.Namespace) -> int | str:
+    try:
+        path = executable_path(args.package_name, args.executable_name)
+    except PackageNotFound:
+        raise RuntimeError(f"Package '{args.package_name}' not found") from None
+    except MultipleExecutables as exc:
+        raise RuntimeError("Multiple executables found:" + "".join(f"\n- {p}" for p in exc.paths)) from None
+    if path is None:
+        return "No executable found"
+    cmd = (shlex.split(args.prefix) if args.prefix else []) + [path] + list(args.argv)
+    process = subprocess.Popen(cmd)
+    while True:
+        try:
+            return process.wait()
+        except KeyboardInterrupt:
+            # The child got the same SIGINT from the terminal; give it time to shut down cleanly.
+            process.send_signal(signal.SIGINT)
