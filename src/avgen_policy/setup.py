@@ -1,5 +1,3 @@
-from glob import glob
-
 from setuptools import find_packages, setup
 
 package_name = "avgen_policy"
@@ -16,10 +14,9 @@ setup(
     zip_safe=True,
     maintainer="AV-GeN maintainers",
     maintainer_email="maintainers@avgen.dev",
-    description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
+    description="Policies of AV-GeN.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [
-        ],
+        "console_scripts": [],
     },
 )

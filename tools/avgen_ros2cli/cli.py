@@ -18,9 +18,7 @@ def _summary(module: ModuleType) -> str:
 
 def _submodules(package: ModuleType) -> list[tuple[str, bool]]:
     return sorted(
-        (info.name, info.ispkg)
-        for info in pkgutil.iter_modules(package.__path__)
-        if not info.name.startswith("_")
+        (info.name, info.ispkg) for info in pkgutil.iter_modules(package.__path__) if not info.name.startswith("_")
     )
 
 

@@ -21,8 +21,11 @@ def _print(title: str, kind: str) -> None:
 
 
 def main(args: argparse.Namespace) -> None:
-    wanted = [(args.only_msgs, "Messages", "msg"), (args.only_srvs, "Services", "srv"),
-              (args.only_actions, "Actions", "action")]
+    wanted = [
+        (args.only_msgs, "Messages", "msg"),
+        (args.only_srvs, "Services", "srv"),
+        (args.only_actions, "Actions", "action"),
+    ]
     selected = [w for w in wanted if w[0]] or wanted
     for _, title, kind in selected:
         _print(title, kind)

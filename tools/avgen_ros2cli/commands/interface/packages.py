@@ -8,9 +8,15 @@ from avgen_ros2cli.api.interfaces import interfaces_by_package
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("-m", "--only-msgs", action="store_true", help="Print out only the packages which provide messages")
-    parser.add_argument("-s", "--only-srvs", action="store_true", help="Print out only the packages which provide services")
-    parser.add_argument("-a", "--only-actions", action="store_true", help="Print out only the packages which provide actions")
+    parser.add_argument(
+        "-m", "--only-msgs", action="store_true", help="Print out only the packages which provide messages"
+    )
+    parser.add_argument(
+        "-s", "--only-srvs", action="store_true", help="Print out only the packages which provide services"
+    )
+    parser.add_argument(
+        "-a", "--only-actions", action="store_true", help="Print out only the packages which provide actions"
+    )
 
 
 def main(args: argparse.Namespace) -> None:
