@@ -1,0 +1,137 @@
+"""Egocentric depth images rendered analytically from a scene's boxes.
+
+Pinhole camera, ``width x height`` pixels, horizontal field of view ``hfov``, optical axis level
+at ``sensor_height`` above the floor. Pixel values are REP-118 depth: the z coordinate in the
+camera optical frame [m] (distance along the optical axis, not along the ray), float32;
+``+inf`` where the nearest surface is beyond ``max_range`` (no return), ``-inf`` where it is
+closer than ``min_range``, NaN never (every ray meets floor, ceiling or a box).
+
+Why it is exact and fast: every surface of a 2.5-D box world is vertical (box sides) or
+horizontal (floor, ceiling, box tops and bottoms). For image column u the 2-D ray in the floor
+plan, scaled by ``L_u = sqrt(1 + ((u - cx) / f)^2)``, turns horizontal distance into optical
+depth; along it height changes linearly with depth. So a column needs one slab test per box
+(NumPy over all columns at once), the first full-height hit (a wall) hides everything behind it,
+and the few lower boxes in front are resolved per pixel in closed form (front face, top, or
+bottom). Floor and ceiling depths depend on the row only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from avgen_sim.geometry import ray_box_intervals
+from avgen_sim.scene import Scene
+
+
+@dataclass(frozen=True)
+class DepthCamera:
+    width: int = 128
+    height: int = 128
+    hfov_deg: float = 90.0
+    sensor_height: float = 1.25
+    max_range: float = 10.0
+    min_range: float = 0.0
+
+    @property
+    def focal(self) -> float:
+        return 0.5 * self.width / np.tan(np.deg2rad(self.hfov_deg) / 2)
+
+    @property
+    def cx(self) -> float:
+        """Principal point, ROS CameraInfo convention (pixel centres at integers)."""
+        return 0.5 * (self.width - 1)
+
+    @property
+    def cy(self) -> float:
+        return 0.5 * (self.height - 1)
+
+    def intrinsics(self) -> np.ndarray:
+        f = self.focal
+        return np.array([[f, 0.0, self.cx], [0.0, f, self.cy], [0.0, 0.0, 1.0]])
+
+
+class DepthRenderer:
+    """Renders depth images of one scene; pure per pose (cache the results freely)."""
+
+    def __init__(self, scene: Scene, camera: DepthCamera | None = None) -> None:
+        self.scene = scene
+        self.camera = cam = camera or DepthCamera()
+        f = cam.focal
+        u = np.arange(cam.width, dtype=np.float64)
+        v = np.arange(cam.height, dtype=np.float64)
+        self._tan_u = -(u - cam.cx) / f  # leftward offset per unit depth (column u is to the right for u > cx)
+        self._L = np.sqrt(1.0 + self._tan_u**2)  # horizontal distance per unit optical depth
+        self._k = (v - cam.cy) / f  # downward slope per unit optical depth (row v below the centre for v > cy)
+        h, ceiling = cam.sensor_height, scene.ceiling_height
+        with np.errstate(divide="ignore"):
+            self._plane_depth = np.where(
+                self._k > 0, h / self._k, np.where(self._k < 0, (h - ceiling) / self._k, np.inf)
+            )
+        boxes = scene.boxes
+        full = (boxes[:, 4] <= 0.0) & (boxes[:, 5] >= ceiling)
+        self._walls = boxes[full]
+        self._others = boxes[~full]
+        # Horizontal reach of the frustum: the corner rays travel L_max times the max depth.
+        self._reach = cam.max_range * float(self._L.max())
+
+    def _nearby(self, boxes: np.ndarray, x: float, y: float) -> np.ndarray:
+        if len(boxes) == 0:
+            return boxes
+        dx = np.maximum(np.maximum(boxes[:, 0] - x, x - boxes[:, 2]), 0.0)
+        dy = np.maximum(np.maximum(boxes[:, 1] - y, y - boxes[:, 3]), 0.0)
+        return boxes[dx * dx + dy * dy <= self._reach**2]
+
+    def render(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """Depth image (height, width) float32 at camera position (x, y) looking along ``yaw``."""
+        cam = self.camera
+        c, s = np.cos(yaw), np.sin(yaw)
+        # column ray direction (unnormalised: forward + tan_u * left), per unit optical depth
+        dirs = np.stack([c - s * self._tan_u, s + c * self._tan_u], axis=1) / self._L[:, None]
+        origin = np.array([x, y])
+
+        depth_wall = np.full(cam.width, np.inf)
+        walls = self._nearby(self._walls, x, y)
+        if len(walls):
+            t0, t1 = ray_box_intervals(origin, dirs, walls)
+            hit = t1 >= np.maximum(t0, 0.0)
+            s_hit = np.where(hit, np.maximum(t0, 0.0), np.inf).min(axis=1)
+            depth_wall = s_hit / self._L
+
+        image = np.minimum(self._plane_depth[:, None], depth_wall[None, :])
+
+        others = self._nearby(self._others, x, y)
+        if len(others):
+            t0, t1 = ray_box_intervals(origin, dirs, others)
+            s0 = np.maximum(t0, 0.0)
+            hit = (t1 >= s0) & (s0 / self._L[:, None] < depth_wall[:, None])
+            cols, ks = np.nonzero(hit)
+            if len(cols):
+                z_in = s0[cols, ks] / self._L[cols]  # optical depth where the ray enters the footprint
+                z_out = t1[cols, ks] / self._L[cols]
+                z0 = others[ks, 4][:, None]
+                z1 = others[ks, 5][:, None]
+                k = self._k[None, :]
+                h = cam.sensor_height
+                height_in = h - z_in[:, None] * k  # ray height entering the footprint, per row
+                front = (height_in >= z0) & (height_in <= z1)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    z_top = (h - z1) / k  # ray meets the top plane (descending rays)
+                    z_bot = (h - z0) / k  # ray meets the bottom plane (ascending rays)
+                top = (height_in > z1) & (k > 0) & (z_top <= z_out[:, None])
+                bottom = (height_in < z0) & (k < 0) & (z_bot <= z_out[:, None])
+                hit_depth = np.where(front, z_in[:, None], np.where(top, z_top, np.where(bottom, z_bot, np.inf)))
+                per_column = np.full((cam.width, cam.height), np.inf)
+                np.minimum.at(per_column, cols, hit_depth)
+                image = np.minimum(image, per_column.T)
+
+        out = image.astype(np.float32)
+        out[out > cam.max_range] = np.inf
+        if cam.min_range > 0:
+            out[out < cam.min_range] = -np.inf
+        return out
+
+    def render_many(self, poses: np.ndarray) -> np.ndarray:
+        """(N, 3) poses (x, y, yaw) -> (N, height, width) float32."""
+        return np.stack([self.render(float(px), float(py), float(yaw)) for px, py, yaw in poses])

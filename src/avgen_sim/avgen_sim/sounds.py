@@ -1,0 +1,542 @@
+"""The sound bank: 102 source sounds in 26 families, synthesised deterministically from code.
+
+Families are disjoint across the splits (73 train / 11 val / 18 test-unheard, as SoundSpaces),
+so an agent evaluated on ``test`` sounds has never heard anything of those families. Every sound
+is a 1 s clip (the looped source of an episode), loudness-normalised to the same RMS level.
+
+:func:`load_sound_folder` brings in recorded sounds instead (any WAV / FLAC / OGG files):
+resampled, mixed to mono, normalised the same way; unreadable or silent files are skipped with a
+warning that names them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import signal
+
+from avgen_sim.errors import SoundError
+
+log = logging.getLogger(__name__)
+
+SAMPLE_RATE = 16000
+CLIP_SECONDS = 1.0
+TARGET_RMS = 0.1  # -20 dBFS
+PEAK_LIMIT = 0.99
+AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg")
+
+
+@dataclass(frozen=True)
+class SoundSpec:
+    sound_id: str
+    family: str
+    split: str  # train | val | test
+    variant: int
+
+
+# family -> (split, number of variants, category)
+FAMILIES: dict[str, tuple[str, int, str]] = {
+    # train: 18 families, 73 sounds
+    "telephone": ("train", 5, "alarms and rings"),
+    "alarm_beep": ("train", 4, "alarms and rings"),
+    "siren": ("train", 4, "alarms and rings"),
+    "doorbell": ("train", 4, "alarms and rings"),
+    "male_voice": ("train", 4, "speech-like voices"),
+    "female_voice": ("train", 4, "speech-like voices"),
+    "piano": ("train", 4, "music and instruments"),
+    "plucked_string": ("train", 4, "music and instruments"),
+    "flute": ("train", 4, "music and instruments"),
+    "drum_kit": ("train", 4, "music and instruments"),
+    "car_engine": ("train", 4, "engines and machinery"),
+    "vacuum_cleaner": ("train", 4, "engines and machinery"),
+    "water_running": ("train", 4, "water and wind"),
+    "wind": ("train", 4, "water and wind"),
+    "footsteps": ("train", 4, "impacts and footsteps"),
+    "door_knock": ("train", 4, "impacts and footsteps"),
+    "songbird": ("train", 4, "birds and animals"),
+    "dog_bark": ("train", 4, "birds and animals"),
+    # val: 3 families, 11 sounds
+    "cat_meow": ("val", 4, "birds and animals"),
+    "clock_tick": ("val", 4, "impacts and footsteps"),
+    "kettle_whistle": ("val", 3, "engines and machinery"),
+    # test (unheard): 5 families, 18 sounds
+    "cricket": ("test", 4, "birds and animals"),
+    "keyboard_typing": ("test", 4, "impacts and footsteps"),
+    "baby_cry": ("test", 4, "speech-like voices"),
+    "synth_arpeggio": ("test", 3, "beeps and electronic sounds"),
+    "rain": ("test", 3, "water and wind"),
+}
+
+
+def catalogue() -> list[SoundSpec]:
+    out = []
+    for family, (split, n, _) in FAMILIES.items():
+        out.extend(SoundSpec(f"{family}_{v + 1}", family, split, v) for v in range(n))
+    return out
+
+
+def split_ids(split: str) -> list[str]:
+    if split not in ("train", "val", "test"):
+        raise SoundError(f"unknown sound split '{split}' (train, val or test)")
+    return [s.sound_id for s in catalogue() if s.split == split]
+
+
+def spec_of(sound_id: str) -> SoundSpec:
+    for spec in catalogue():
+        if spec.sound_id == sound_id:
+            return spec
+    raise SoundError(f"unknown sound id '{sound_id}' (see avgen_sim.sounds.catalogue())")
+
+
+# -- synthesis helpers --------------------------------------------------------------------------
+def _rng(family: str, variant: int) -> np.random.Generator:
+    digest = hashlib.sha256(f"{family}/{variant}".encode()).digest()
+    return np.random.default_rng(int.from_bytes(digest[:8], "little"))
+
+
+def _t(sr: int, seconds: float = CLIP_SECONDS) -> np.ndarray:
+    return np.arange(int(round(sr * seconds))) / sr
+
+
+def _bursts(
+    t: np.ndarray, period: float, duty: float, attack: float = 0.005, release: float = 0.02, offset: float = 0.0
+) -> np.ndarray:
+    """Periodic on/off envelope with smooth edges."""
+    phase = np.mod(t - offset, period)
+    on = duty * period
+    env = np.clip(phase / attack, 0, 1) * np.clip((on - phase) / release, 0, 1)
+    return env
+
+
+def _decay(t: np.ndarray, onsets: np.ndarray, tau: float, attack: float = 0.002) -> np.ndarray:
+    """Sum of exponentially decaying envelopes starting at ``onsets``."""
+    env = np.zeros_like(t)
+    for o in onsets:
+        dt = t - o
+        env += np.where(dt >= 0, np.minimum(dt / attack, 1.0) * np.exp(-np.maximum(dt, 0) / tau), 0.0)
+    return env
+
+
+def _band_noise(rng: np.random.Generator, n: int, sr: int, lo: float, hi: float, order: int = 4) -> np.ndarray:
+    sos = signal.butter(order, [lo, min(hi, 0.45 * sr)], btype="band", fs=sr, output="sos")
+    return signal.sosfilt(sos, rng.standard_normal(n + 2048))[2048:]
+
+
+def _formants(excitation: np.ndarray, sr: int, formants: list[tuple[float, float]]) -> np.ndarray:
+    out = np.zeros_like(excitation)
+    for freq, bw in formants:
+        if freq >= 0.45 * sr:
+            continue
+        r = np.exp(-np.pi * bw / sr)
+        theta = 2 * np.pi * freq / sr
+        out += signal.lfilter([1 - r], [1, -2 * r * np.cos(theta), r * r], excitation)
+    return out
+
+
+def _glottal(t: np.ndarray, f0: np.ndarray, sr: int) -> np.ndarray:
+    """Band-limited sawtooth-like source following the pitch contour f0(t)."""
+    phase = 2 * np.pi * np.cumsum(f0) / sr
+    out = np.zeros_like(t)
+    for k in range(1, 40):
+        alive = (k * f0) < 0.45 * sr
+        out += alive * np.sin(k * phase) / k
+    return out
+
+
+VOWELS = {  # F1, F2, F3 (Hz)
+    "a": (730, 1090, 2440),
+    "e": (530, 1840, 2480),
+    "i": (270, 2290, 3010),
+    "o": (570, 840, 2410),
+    "u": (300, 870, 2240),
+}
+
+
+def _voice(
+    t: np.ndarray, sr: int, rng: np.random.Generator, f0_base: float, syllables: int, scale: float = 1.0
+) -> np.ndarray:
+    n = len(t)
+    bounds = np.sort(rng.uniform(0.05, 0.95, syllables * 2)).reshape(-1, 2)
+    f0 = f0_base * (1 + 0.12 * np.sin(2 * np.pi * rng.uniform(1, 3) * t + rng.uniform(0, 6)))
+    src = _glottal(t, f0, sr) + 0.05 * rng.standard_normal(n)
+    out = np.zeros(n)
+    for a, b in bounds:
+        vowel = VOWELS[str(rng.choice(list(VOWELS)))]
+        seg = (t >= a) & (t < b)
+        env = np.sin(np.pi * np.clip((t - a) / max(b - a, 1e-3), 0, 1)) ** 0.6 * seg
+        out += env * _formants(src, sr, [(f * scale, 80 + 0.06 * f) for f in vowel])
+    return out
+
+
+# -- one synthesiser per family -------------------------------------------------------------------
+def _telephone(t, sr, rng, v):
+    f1, f2 = [(440, 480), (350, 440), (620, 480), (950, 1400), (853, 960)][v]
+    period, duty = [(0.5, 0.6), (0.4, 0.5), (0.25, 0.5), (0.6, 0.7), (0.33, 0.45)][v]
+    tone = np.sin(2 * np.pi * f1 * t) + np.sin(2 * np.pi * f2 * t) + 0.3 * np.sin(2 * np.pi * 2 * f1 * t)
+    warble = 1 + 0.3 * np.sign(np.sin(2 * np.pi * 20 * t)) if v % 2 == 0 else 1.0
+    return tone * warble * _bursts(t, period, duty)
+
+
+def _alarm_beep(t, sr, rng, v):
+    f = [2800, 3400, 2000, 4000][v]
+    period = [0.25, 0.125, 0.5, 0.2][v]
+    sq = np.sign(np.sin(2 * np.pi * f * t)) * 0.6 + np.sin(2 * np.pi * f * t)
+    return signal.sosfilt(signal.butter(2, 0.45 * sr - 1, fs=sr, output="sos"), sq) * _bursts(t, period, 0.5)
+
+
+def _siren(t, sr, rng, v):
+    lo, hi, rate = [(600, 1300, 1.0), (700, 1600, 4.0), (500, 1100, 2.0), (900, 1800, 6.0)][v]
+    f = (
+        lo + (hi - lo) * (0.5 + 0.5 * np.sin(2 * np.pi * rate * t))
+        if v % 2 == 0
+        else lo + (hi - lo) * np.abs(2 * np.mod(rate * t, 1) - 1)
+    )
+    phase = 2 * np.pi * np.cumsum(f) / sr
+    return np.sin(phase) + 0.35 * np.sin(2 * phase) + 0.15 * np.sin(3 * phase)
+
+
+def _doorbell(t, sr, rng, v):
+    notes = [(659, 523), (784, 659), (880, 698), (587, 440)][v]
+    out = np.zeros_like(t)
+    for i, f in enumerate(notes):
+        env = _decay(t, np.array([0.05 + 0.45 * i]), 0.35)
+        out += env * (
+            np.sin(2 * np.pi * f * t) + 0.4 * np.sin(2 * np.pi * 2.76 * f * t) + 0.2 * np.sin(2 * np.pi * 5.4 * f * t)
+        )
+    return out
+
+
+def _male_voice(t, sr, rng, v):
+    return _voice(t, sr, rng, [105, 120, 135, 95][v], syllables=3 + v % 2)
+
+
+def _female_voice(t, sr, rng, v):
+    return _voice(t, sr, rng, [200, 220, 245, 185][v], syllables=3 + v % 2, scale=1.15)
+
+
+def _piano(t, sr, rng, v):
+    base = [261.6, 329.6, 392.0, 220.0][v]
+    steps = [[0, 4, 7, 12], [0, 3, 7, 10], [0, 5, 9, 12], [0, 2, 4, 7]][v]
+    out = np.zeros_like(t)
+    for i, st in enumerate(steps):
+        f = base * 2 ** (st / 12)
+        env = _decay(t, np.array([0.02 + 0.24 * i]), 0.4)
+        for k in range(1, 8):
+            fk = k * f * np.sqrt(1 + 0.0004 * k * k)
+            if fk < 0.45 * sr:
+                out += env * np.sin(2 * np.pi * fk * t) * (0.8**k) * np.exp(-t * 0.5 * k)
+    return out
+
+
+def _plucked_string(t, sr, rng, v):
+    out = np.zeros(len(t))
+    notes = [[196, 247, 294], [165, 220, 277], [147, 185, 220, 294], [110, 165, 220]][v]
+    for i, f in enumerate(notes):
+        start = int((0.02 + 0.3 * i) * sr)
+        period = int(sr / f)
+        buf = rng.uniform(-1, 1, period)
+        n = len(t) - start
+        y = np.zeros(n)
+        for j in range(n):  # Karplus-Strong (short; fine at setup)
+            y[j] = buf[j % period]
+            buf[j % period] = 0.996 * 0.5 * (buf[j % period] + buf[(j + 1) % period])
+        out[start:] += y
+    return out
+
+
+def _flute(t, sr, rng, v):
+    notes = [[523, 587, 659], [784, 698], [440, 494, 523, 587], [659, 784, 880]][v]
+    out = np.zeros_like(t)
+    bounds = np.linspace(0, 1, len(notes) + 1)
+    for i, f in enumerate(notes):
+        seg = (t >= bounds[i]) & (t < bounds[i + 1])
+        vib = 1 + 0.01 * np.sin(2 * np.pi * 5.5 * t)
+        phase = 2 * np.pi * np.cumsum(f * vib) / sr
+        env = np.clip((t - bounds[i]) / 0.04, 0, 1) * np.clip((bounds[i + 1] - t) / 0.04, 0, 1) * seg
+        out += env * (np.sin(phase) + 0.25 * np.sin(2 * phase) + 0.1 * np.sin(3 * phase))
+    return out + 0.03 * _band_noise(rng, len(t), sr, 1000, 6000)
+
+
+def _drum_kit(t, sr, rng, v):
+    bpm = [120, 100, 140, 90][v]
+    beat = 60.0 / bpm
+    out = np.zeros_like(t)
+    for k, onset in enumerate(np.arange(0.0, 1.0, beat / 2)):
+        dt = t - onset
+        live = dt >= 0
+        if k % 4 == 0:  # kick
+            f = 50 + 100 * np.exp(-np.maximum(dt, 0) / 0.03)
+            out += live * np.sin(2 * np.pi * np.cumsum(f) / sr) * np.exp(-np.maximum(dt, 0) / 0.15)
+        elif k % 4 == 2:  # snare
+            out += live * 0.6 * _band_noise(rng, len(t), sr, 300, 5000) * np.exp(-np.maximum(dt, 0) / 0.08)
+        out += live * 0.25 * _band_noise(rng, len(t), sr, 6000, 7900) * np.exp(-np.maximum(dt, 0) / 0.02)
+    return out
+
+
+def _car_engine(t, sr, rng, v):
+    fire = [32, 45, 28, 55][v]
+    out = np.zeros_like(t)
+    jitter = 1 + 0.02 * np.sin(2 * np.pi * 3.1 * t)
+    phase = 2 * np.pi * np.cumsum(fire * jitter) / sr
+    for k in range(1, 30):
+        out += np.sin(k * phase + rng.uniform(0, 6)) / k**0.7
+    return out * (1 + 0.3 * np.sin(phase / 2)) + 0.3 * _band_noise(rng, len(t), sr, 80, 1200)
+
+
+def _vacuum_cleaner(t, sr, rng, v):
+    whine = [900, 1200, 750, 1500][v]
+    noise = _band_noise(rng, len(t), sr, 200, 6000)
+    return noise + 0.4 * np.sin(2 * np.pi * whine * t) + 0.2 * np.sin(2 * np.pi * 100 * t)
+
+
+def _water_running(t, sr, rng, v):
+    base = _band_noise(rng, len(t), sr, [400, 800, 300, 1200][v], [4000, 7000, 3000, 7500][v])
+    out = base * (0.6 + 0.4 * np.abs(_band_noise(rng, len(t), sr, 2, 20, 2)) * 8)
+    for onset in rng.uniform(0, 0.98, [25, 40, 15, 60][v]):  # bubbles: short rising chirps
+        dt = np.maximum(t - onset, 0)
+        f = rng.uniform(500, 2500) * (1 + 8 * dt)
+        out += (t >= onset) * 0.5 * np.sin(2 * np.pi * f * dt) * np.exp(-dt / 0.01)
+    return out
+
+
+def _wind(t, sr, rng, v):
+    noise = rng.standard_normal(len(t) + 4096)
+    cutoff = [300, 600, 900, 450][v]
+    sos = signal.butter(2, cutoff, fs=sr, output="sos")
+    low = signal.sosfilt(sos, noise)[4096:]
+    gust = 0.5 + 0.5 * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t + rng.uniform(0, 6)) ** 2
+    whistle = 0.05 * np.sin(2 * np.pi * (cutoff * 2 + 200 * np.sin(2 * np.pi * 0.7 * t)) * t)
+    return low * gust + whistle
+
+
+def _footsteps(t, sr, rng, v):
+    rate = [1.8, 2.2, 1.5, 2.6][v]
+    onsets = np.arange(0.05, 1.0, 1 / rate)
+    thud = _band_noise(rng, len(t), sr, 40, [400, 900, 300, 1500][v])
+    click = _band_noise(rng, len(t), sr, 2000, 6000)
+    return thud * _decay(t, onsets, 0.04) + 0.3 * click * _decay(t, onsets + 0.01, 0.01)
+
+
+def _door_knock(t, sr, rng, v):
+    n = [2, 3, 4, 3][v]
+    onsets = 0.1 + np.arange(n) * [0.18, 0.14, 0.12, 0.22][v]
+    f = [180, 240, 150, 300][v]
+    tone = np.sin(2 * np.pi * f * t) + 0.5 * np.sin(2 * np.pi * 2.3 * f * t)
+    return (tone + 0.5 * _band_noise(rng, len(t), sr, 500, 4000)) * _decay(t, onsets, 0.03)
+
+
+def _songbird(t, sr, rng, v):
+    out = np.zeros_like(t)
+    for onset in np.arange(0.05, 0.95, [0.12, 0.09, 0.2, 0.07][v]):
+        dur = rng.uniform(0.04, 0.08)
+        dt = t - onset
+        seg = (dt >= 0) & (dt < dur)
+        f0 = rng.uniform(2500, 5000)
+        f = f0 * (1 + 0.3 * np.sin(2 * np.pi * rng.uniform(20, 60) * np.clip(dt, 0, dur)))
+        phase = 2 * np.pi * np.cumsum(f * seg) / sr
+        out += seg * np.sin(phase) * np.sin(np.pi * np.clip(dt / dur, 0, 1))
+    return out
+
+
+def _dog_bark(t, sr, rng, v):
+    out = np.zeros_like(t)
+    n = [2, 3, 1, 2][v]
+    for i in range(n):
+        onset = 0.08 + i * 0.32
+        dur = rng.uniform(0.12, 0.2)
+        dt = t - onset
+        seg = (dt >= 0) & (dt < dur)
+        f0 = [450, 350, 550, 300][v] * (1 + 0.4 * np.exp(-np.maximum(dt, 0) / 0.05))
+        src = _glottal(t, f0, sr) + 0.6 * rng.standard_normal(len(t))
+        env = seg * np.sin(np.pi * np.clip(dt / dur, 0, 1)) ** 0.5
+        out += env * _formants(src, sr, [(800, 200), (1700, 250), (3000, 300)])
+    return out
+
+
+def _cat_meow(t, sr, rng, v):
+    dur = [0.7, 0.5, 0.85, 0.6][v]
+    f0 = [550, 650, 480, 720][v] * (1 + 0.35 * np.sin(np.pi * np.clip(t / dur, 0, 1)))
+    src = _glottal(t, f0, sr)
+    env = (t < dur) * np.sin(np.pi * np.clip(t / dur, 0, 1)) ** 0.7
+    f1 = 700 + 600 * np.clip(t / dur, 0, 1)
+    return env * (_formants(src, sr, [(float(f1.mean()), 150), (1900, 200), (3400, 300)]))
+
+
+def _clock_tick(t, sr, rng, v):
+    rate = [2.0, 4.0, 1.0, 3.0][v]
+    f = [2500, 3200, 1800, 4200][v]
+    onsets = np.arange(0.02, 1.0, 1 / rate)
+    return np.sin(2 * np.pi * f * t) * _decay(t, onsets, 0.006, attack=0.0005) + 0.3 * _band_noise(
+        rng, len(t), sr, 3000, 7000
+    ) * _decay(t, onsets, 0.003, attack=0.0005)
+
+
+def _kettle_whistle(t, sr, rng, v):
+    f = [1800, 2400, 3000][v] * (1 + 0.05 * t + 0.01 * np.sin(2 * np.pi * 6 * t))
+    phase = 2 * np.pi * np.cumsum(f) / sr
+    return np.sin(phase) * (0.7 + 0.3 * np.sin(2 * np.pi * 9 * t)) + 0.3 * _band_noise(rng, len(t), sr, 1500, 4500)
+
+
+def _cricket(t, sr, rng, v):
+    f = [4500, 5200, 3800, 6000][v]
+    chirp = _bursts(t, [0.25, 0.18, 0.4, 0.12][v], 0.4)
+    pulses = _bursts(t, 1 / [60, 80, 45, 100][v], 0.5, 0.001, 0.002)
+    return np.sin(2 * np.pi * f * t) * chirp * pulses
+
+
+def _keyboard_typing(t, sr, rng, v):
+    n = [8, 12, 6, 15][v]
+    onsets = np.sort(rng.uniform(0.02, 0.97, n))
+    click = _band_noise(rng, len(t), sr, [1500, 2500, 1000, 3000][v], 7500)
+    body = _band_noise(rng, len(t), sr, 200, 800)
+    return click * _decay(t, onsets, 0.004, attack=0.0003) + 0.5 * body * _decay(t, onsets, 0.015)
+
+
+def _baby_cry(t, sr, rng, v):
+    f0 = [420, 480, 380, 520][v] * (1 + 0.08 * np.sin(2 * np.pi * 7 * t) + 0.15 * np.sin(np.pi * t))
+    src = _glottal(t, f0, sr) + 0.1 * rng.standard_normal(len(t))
+    env = _bursts(t, [0.6, 0.5, 0.8, 0.45][v], 0.75, 0.03, 0.08)
+    return env * _formants(src, sr, [(1000, 150), (2600, 250), (4000, 300)])
+
+
+def _synth_arpeggio(t, sr, rng, v):
+    base = [220.0, 330.0, 277.2][v]
+    steps = [0, 4, 7, 11, 12, 11, 7, 4]
+    out = np.zeros_like(t)
+    for i, st in enumerate(steps):
+        f = base * 2 ** (st / 12)
+        seg = (t >= i / 8) & (t < (i + 1) / 8)
+        saw = 2 * np.mod(f * t, 1) - 1 if v != 1 else np.sign(np.sin(2 * np.pi * f * t))
+        out += seg * saw * np.exp(-np.mod(t, 1 / 8) / 0.06)
+    return signal.sosfilt(signal.butter(2, 3000, fs=sr, output="sos"), out)
+
+
+def _rain(t, sr, rng, v):
+    out = 0.5 * _band_noise(rng, len(t), sr, 1000, 7500)
+    for onset in rng.uniform(0, 1, [150, 300, 80][v]):
+        dt = np.maximum(t - onset, 0)
+        out += (
+            (t >= onset)
+            * rng.uniform(0.3, 1.0)
+            * np.sin(2 * np.pi * rng.uniform(2000, 6000) * dt)
+            * np.exp(-dt / 0.002)
+        )
+    return out
+
+
+SYNTHS: dict[str, Callable] = {name: globals()[f"_{name}"] for name in FAMILIES}
+
+
+def normalise(x: np.ndarray, rms: float = TARGET_RMS) -> np.ndarray:
+    """Scale to the common RMS level (then down if the peak would clip)."""
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean()
+    level = np.sqrt(np.mean(x * x))
+    if not level > 1e-9:
+        raise SoundError("sound is silent")
+    x = x * (rms / level)
+    peak = np.max(np.abs(x))
+    if peak > PEAK_LIMIT:
+        x = x * (PEAK_LIMIT / peak)
+    return x.astype(np.float32)
+
+
+def synthesise(sound_id: str, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
+    """The 1 s clip of a sound-bank sound (float32, normalised); deterministic."""
+    spec = spec_of(sound_id)
+    t = _t(sample_rate)
+    x = SYNTHS[spec.family](t, sample_rate, _rng(spec.family, spec.variant), spec.variant)
+    fade = int(0.004 * sample_rate)  # loop-friendly: no click where the clip wraps around
+    ramp = np.linspace(0.0, 1.0, fade)
+    x = np.asarray(x, dtype=np.float64)
+    x[:fade] *= ramp
+    x[-fade:] *= ramp[::-1]
+    return normalise(x)
+
+
+class SoundBank:
+    """Clips by id: the synthesised bank and/or a folder of recordings; cached in memory."""
+
+    def __init__(self, sample_rate: int = SAMPLE_RATE, folder: str | Path | None = None) -> None:
+        self.sample_rate = sample_rate
+        self._clips: dict[str, np.ndarray] = {}
+        self.folder_ids: list[str] = []
+        if folder is not None:
+            clips = load_sound_folder(folder, sample_rate)
+            self._clips.update(clips)
+            self.folder_ids = sorted(clips)
+
+    def clip(self, sound_id: str) -> np.ndarray:
+        clip = self._clips.get(sound_id)
+        if clip is None:
+            clip = self._clips[sound_id] = synthesise(sound_id, self.sample_rate)
+        return clip
+
+    def ids(self, split: str | None = None) -> list[str]:
+        if split is None:
+            return [s.sound_id for s in catalogue()] + self.folder_ids
+        if split == "folder":
+            return list(self.folder_ids)
+        return split_ids(split)
+
+
+# -- files ----------------------------------------------------------------------------------------
+def read_audio(path: str | Path, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
+    """Mono float32 at ``sample_rate``, normalised; SoundError naming the file if unusable."""
+    import soundfile
+
+    path = Path(path)
+    try:
+        data, rate = soundfile.read(str(path), dtype="float64", always_2d=True)
+    except Exception as exc:  # soundfile raises LibsndfileError / RuntimeError / TypeError
+        raise SoundError(
+            f"{path}: cannot read audio ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
+    if data.size == 0:
+        raise SoundError(f"{path}: audio file is empty")
+    mono = data.mean(axis=1)
+    if rate != sample_rate:
+        g = np.gcd(int(rate), int(sample_rate))
+        mono = signal.resample_poly(mono, sample_rate // g, int(rate) // g)
+    try:
+        return normalise(mono)
+    except SoundError:
+        raise SoundError(f"{path}: audio file is silent") from None
+
+
+def load_sound_folder(folder: str | Path, sample_rate: int = SAMPLE_RATE) -> dict[str, np.ndarray]:
+    """Every WAV / FLAC / OGG file under ``folder`` (sound id = path relative to it, no suffix).
+
+    Unusable files are skipped with a warning naming them; a folder with no usable sound is an
+    error.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise SoundError(f"{folder}: sound folder not found")
+    clips: dict[str, np.ndarray] = {}
+    for path in sorted(p for p in folder.rglob("*") if p.suffix.lower() in AUDIO_EXTENSIONS and p.is_file()):
+        try:
+            clip = read_audio(path, sample_rate)
+        except SoundError as exc:
+            warnings.warn(f"skipping {exc}", stacklevel=2)
+            log.warning("skipping %s", exc)
+            continue
+        clips[str(path.relative_to(folder).with_suffix(""))] = clip
+    if not clips:
+        raise SoundError(f"{folder}: no usable WAV / FLAC / OGG files in the sound folder")
+    return clips
+
+
+def write_wav(path: str | Path, audio: np.ndarray, sample_rate: int) -> Path:
+    """Write float32 audio (N,) or (channels, N) as a WAV file (float32 samples)."""
+    import soundfile
+
+    audio = np.asarray(audio, dtype=np.float32)
+    soundfile.write(str(path), audio.T if audio.ndim == 2 else audio, sample_rate, subtype="FLOAT")
+    return Path(path)
