@@ -6,6 +6,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    package_data={package_name: ["data/*/*.json"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -17,6 +18,10 @@ setup(
     description="Simulator core of AV-GeN.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "benchmark = avgen_sim.tools.benchmark:main",
+            "make_benchmark = avgen_sim.tools.make_benchmark:main",
+            "show_scene = avgen_sim.tools.show_scene:main",
+        ],
     },
 )

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -331,7 +331,7 @@ class AudioNavEnv(gym.Env):
     """Single-agent gymnasium environment (no auto-reset): ``reset(seed=..., options=...)``,
     ``step(action)``. ``options`` may hold ``episode`` (an Episode) to start a given episode."""
 
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict] = {"render_modes": []}
 
     def __init__(
         self,
@@ -362,7 +362,7 @@ class AudioNavEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             if self._sampler is not None:
-                self._sampler.rng = np.random.default_rng(seed)
+                self._sampler.reseed(seed)
             else:
                 self.core._next_fixed = 0
         episode = (options or {}).get("episode")

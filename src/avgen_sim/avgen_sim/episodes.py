@@ -105,6 +105,12 @@ def resolve(episode: Episode, library: SceneLibrary) -> ResolvedEpisode:
     graph = entry.graph
     start = graph.node_at(*episode.start, tolerance=1e-3)
     goal = graph.node_at(*episode.goal, tolerance=1e-3)
+    for name, node, xy in (("start", start, episode.start), ("goal", goal, episode.goal)):
+        if node < 0 and len(graph.dropped_positions) and np.hypot(*(graph.dropped_positions - xy).T).min() < 1e-3:
+            raise EpisodeError(
+                f"episode {episode.episode_id}: {name} {xy} is unreachable: it lies in a part of "
+                f"{episode.scene_id} that is not connected to the rest"
+            )
     if start < 0:
         raise EpisodeError(
             f"episode {episode.episode_id}: start {episode.start} is not a navigable node of {episode.scene_id}"
@@ -198,6 +204,10 @@ class EpisodeSampler:
         self.library, self.scenes, self.sounds = library, list(scene_list), list(sound_ids)
         self.rng = np.random.default_rng(seed)
         self.max_steps = max_steps
+        self.count = 0
+
+    def reseed(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
         self.count = 0
 
     def sample(self) -> Episode:

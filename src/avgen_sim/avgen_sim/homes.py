@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from avgen_sim.navgraph import NavGraph
 from avgen_sim.scene import CLUTTER, FIXTURE, FURNITURE, WALL, Door, Room, Scene
 
 GENERATOR = "home-v1"
@@ -158,7 +159,7 @@ def _catalogue(rng: np.random.Generator, ceiling: float) -> dict[str, tuple]:
         "chair": (
             (0.42, 0.48),
             (0.42, 0.48),
-            _table_parts(0.46, 0.05, 0.08) + [(0, 0, 1, 0.1, 0.46, 0.9)],
+            [*_table_parts(0.46, 0.05, 0.08), (0, 0, 1, 0.1, 0.46, 0.9)],
             FURNITURE,
             "centre",
         ),
@@ -255,7 +256,7 @@ def _furnish(
     """Boxes ``(box, kind, label)`` of the furniture of one room."""
     rect = (room.x0, room.y0, room.x1, room.y1)
     cat = _catalogue(rng, ceiling)
-    placed: list[tuple[tuple, int, str]] = []
+    placed: list[list[tuple[tuple, int, str]]] = []
     footprints: list[tuple] = []  # blocking footprints only (clutter and fixtures may overlap)
     blocked_area = 0.0
     names = list(ROOM_FURNITURE[room.kind])
@@ -301,7 +302,7 @@ def _furnish(
                 footprints.append(fp)
             elif kind == FIXTURE and where == "wall" and any(_overlaps(fp, k, 0.0) for k in keep_out):
                 continue
-            placed.extend((b, kind, name) for b in boxes)
+            placed.append([(b, kind, name) for b in boxes])
             break
     return placed
 
@@ -350,32 +351,34 @@ def generate_home(seed: int, cfg: HomeConfig | None = None, scene_id: str | None
     for axis, k, lo_cell, hi_cell in cuts:
         pos = (xs if axis == 0 else ys)[k]
         coords = ys if axis == 0 else xs
+        # Leaves on the low side end at k, leaves on the high side start at k; their extents
+        # along the wall overlap in the door candidates.
+        along = (1, 3) if axis == 0 else (0, 2)
+        low = [(r[along[0]], r[along[1]], i) for r, i in cell_of.items() if r[axis + 2] == k]
+        high = [(r[along[0]], r[along[1]], j) for r, j in cell_of.items() if r[axis] == k]
         facing = []
-        for (a0, b0, a1, b1), i in cell_of.items():
-            if axis == 0 and a1 == k and b0 < hi_cell and b1 > lo_cell:
-                for (c0, e0, c1, e1), j in cell_of.items():
-                    if c0 == k and e0 < b1 and e1 > b0:
-                        lo, hi = max(b0, e0, lo_cell), min(b1, e1, hi_cell)
-                        if hi > lo:
-                            facing.append((lo, hi, i, j))
-            if axis == 1 and b1 == k and a0 < hi_cell and a1 > lo_cell:
-                for (c0, e0, c1, e1), j in cell_of.items():
-                    if e0 == k and c0 < a1 and c1 > a0:
-                        lo, hi = max(a0, c0, lo_cell), min(a1, c1, hi_cell)
-                        if hi > lo:
-                            facing.append((lo, hi, i, j))
+        for a0, a1, i in low:
+            for b0, b1, j in high:
+                lo, hi = max(a0, b0, lo_cell), min(a1, b1, hi_cell)
+                if hi > lo:
+                    facing.append((lo, hi, i, j))
         facing.sort()
-        must = int(rng.integers(len(facing))) if facing else -1
         gaps = []
-        for n, (lo, hi, i, j) in enumerate(facing):
+        # One door is required on every cut (the home stays connected): try the facing pairs in
+        # random order until one takes a door. Other pairs get one with some probability.
+        order = [int(n) for n in rng.permutation(len(facing))]
+        has_door = False
+        for n in order:
+            lo, hi, i, j = facing[n]
             corridor = types[i] == "corridor" or types[j] == "corridor"
             p_extra = 0.85 if corridor else cfg.extra_door_prob
-            if n != must and rng.random() >= p_extra:
+            if has_door and rng.random() >= p_extra:
                 continue
             wide = not corridor and rng.random() < cfg.open_plan_prob
             gap = _door_in(coords[lo], coords[hi], rng, cfg, wide)
             if gap is None:
                 continue
+            has_door = True
             gaps.append(gap)
             if axis == 0:
                 doors.append(Door(pos - t2, gap[0], pos + t2, gap[1], (rooms[i].name, rooms[j].name)))
@@ -396,20 +399,48 @@ def generate_home(seed: int, cfg: HomeConfig | None = None, scene_id: str | None
             keep_out.append((x0 - 1.0, y0 - 0.1, x1 + 1.0, y1 + 0.1))
         else:
             keep_out.append((x0 - 0.1, y0 - 1.0, x1 + 0.1, y1 + 1.0))
+    item_of = [-1] * len(boxes)  # walls belong to no furniture item
+    n_items = 0
     for room in rooms:
-        for box, kind, label in _furnish(room, keep_out, ceiling, rng, cfg):
-            boxes.append(tuple(round(v, 4) for v in box))
-            kinds.append(kind)
-            labels.append(label)
+        for item in _furnish(room, keep_out, ceiling, rng, cfg):
+            for box, kind, label in item:
+                boxes.append(tuple(round(v, 4) for v in box))
+                kinds.append(kind)
+                labels.append(label)
+                item_of.append(n_items)
+            n_items += 1
 
-    return Scene(
-        scene_id=scene_id or f"{GENERATOR}-{seed:05d}",
-        bounds=(X0 - t2, Y0 - t2, X1 + t2, Y1 + t2),
-        ceiling_height=ceiling,
-        boxes=np.array(boxes, dtype=np.float64),
-        kinds=np.array(kinds, dtype=np.int8),
-        labels=labels,
-        rooms=rooms,
-        doors=doors,
-        source={"generator": GENERATOR, "seed": int(seed)},
-    )
+    def build(keep: np.ndarray) -> Scene:
+        return Scene(
+            scene_id=scene_id or f"{GENERATOR}-{seed:05d}",
+            bounds=(X0 - t2, Y0 - t2, X1 + t2, Y1 + t2),
+            ceiling_height=ceiling,
+            boxes=np.array(boxes, dtype=np.float64)[keep],
+            kinds=np.array(kinds, dtype=np.int8)[keep],
+            labels=[lab for lab, k in zip(labels, keep, strict=True) if k],
+            rooms=rooms,
+            doors=doors,
+            source={"generator": GENERATOR, "seed": int(seed)},
+        )
+
+    # Furniture must not cut the home apart: while free grid nodes are disconnected from the
+    # rest, remove the blocking item closest to them.
+    keep = np.ones(len(boxes), dtype=bool)
+    items = np.array(item_of)
+    arr = np.array(boxes, dtype=np.float64)
+    blocking_item = (np.array(kinds) == FURNITURE) & (items >= 0)
+    scene = build(keep)
+    for _ in range(40):
+        graph = NavGraph(scene)
+        if graph.dropped_nodes == 0:
+            break
+        candidates = np.nonzero(blocking_item & keep)[0]
+        if len(candidates) == 0:
+            break
+        cx = np.clip(graph.dropped_positions[:, None, 0], arr[candidates, 0], arr[candidates, 2])
+        cy = np.clip(graph.dropped_positions[:, None, 1], arr[candidates, 1], arr[candidates, 3])
+        dist = np.hypot(cx - graph.dropped_positions[:, None, 0], cy - graph.dropped_positions[:, None, 1]).min(axis=0)
+        victim = items[candidates[int(np.argmin(dist))]]
+        keep &= items != victim
+        scene = build(keep)
+    return scene

@@ -63,8 +63,10 @@ class NavGraph:
         blocked |= (xs[None, :] < xmin) | (xs[None, :] > xmax) | (ys[:, None] < ymin) | (ys[:, None] > ymax)
         padded = np.pad(~blocked, 1, constant_values=False)  # beyond the raster is blocked
         clearance = ndimage.distance_transform_edt(padded)[1:-1, 1:-1] * res
-        # A cell centre at clearance c is at least c - res/sqrt(2) from any blocking geometry.
-        self._clear = clearance - res * np.sqrt(0.5)
+        # A box edge can lie up to half a cell beyond the blocked cell centres, and a query point
+        # up to half a cell diagonal from its cell's centre: subtracting res * sqrt(2) makes the
+        # field a lower bound of the true distance, so nodes and edges are never too close.
+        self._clear = clearance - res * np.sqrt(2.0)
         self._raster = raster
 
         # Candidate lattice points inside the bounds.
@@ -93,7 +95,7 @@ class NavGraph:
         cols = neighbors.ravel()
         keep = cols >= 0
         adj = csr_matrix((np.ones(keep.sum()), (rows[keep], cols[keep])), shape=(len(lattice),) * 2)
-        n_comp, labels = connected_components(adj, directed=False)
+        _n_comp, labels = connected_components(adj, directed=False)
         main = np.argmax(np.bincount(labels))
         members = np.nonzero(labels == main)[0]
         remap = np.full(len(lattice), -1, dtype=np.int64)
@@ -103,6 +105,7 @@ class NavGraph:
         nb = neighbors[members]
         self.neighbors = np.where(nb >= 0, remap[np.maximum(nb, 0)], -1)
         self.dropped_nodes = int(len(lattice) - len(members))
+        self.dropped_positions = lattice[labels != main].astype(np.float64) * g
         self._index = {tuple(p): n for n, p in enumerate(self.lattice.tolist())}
         self._adj = csr_matrix(
             (
@@ -179,6 +182,17 @@ class NavGraph:
         """Geodesic distance [m] between nodes (hop count x grid size); inf when unreachable."""
         hops = int(self.distances_from(b)[a])
         return float("inf") if hops < 0 else hops * self.grid_size
+
+    def shortest_path(self, start: int, goal: int) -> list[int]:
+        """Nodes of one geodesically shortest path (the lowest-index neighbour at ties)."""
+        hops = self.distances_from(goal)
+        if hops[start] < 0:
+            raise SceneError(f"scene {self.scene_id}: node {goal} is unreachable from node {start}")
+        path = [start]
+        while path[-1] != goal:
+            here = path[-1]
+            path.append(int(next(n for n in self.neighbors[here] if n >= 0 and hops[n] == hops[here] - 1)))
+        return path
 
     def oracle_cost_to(self, goal: int) -> np.ndarray:
         """(N, 4) lexicographic cost ``moves * TURN_BASE + turns`` from (node, heading) to ``goal``

@@ -3,6 +3,7 @@ an episode's start, goal, shortest path and the agent's trajectory (thesis figur
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -71,9 +72,7 @@ def draw_scene(
         if trajectory is not None and len(trajectory) > 1:
             tp = p[np.asarray(trajectory)]
             colours = plt.cm.Blues(np.linspace(0.95, 0.35, len(tp) - 1))
-            ax.add_collection(
-                LineCollection(list(zip(tp[:-1], tp[1:], strict=True)), colors=colours, linewidths=2.0, zorder=5)
-            )
+            ax.add_collection(LineCollection(list(itertools.pairwise(tp)), colors=colours, linewidths=2.0, zorder=5))
         if start is not None:
             node, heading = start
             sx, sy = p[node]

@@ -1,0 +1,95 @@
+"""Measure the simulator on this machine and print the figures as JSON.
+
+- ``scene_build_ms``: generate a home, build its navigation graph and all-pairs geodesics.
+- ``depth_ms``: one 128 x 128 depth render at a random continuous pose (median, no cache).
+- ``steps_per_second``: batched low-level steps with a depth observation every step, after the
+  depth cache has warmed up (random agents, ``--envs`` at once).
+- ``steps_per_second_uncached``: the same with every depth image rendered (cache of one image).
+
+Runs pinned to one CPU core unless ``--all-cores``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+from avgen_sim import sounds
+from avgen_sim.cli import pin_to_one_core, tool
+from avgen_sim.env import BatchedNavEnv, EnvConfig
+from avgen_sim.episodes import EpisodeSampler, scene_ids
+from avgen_sim.homes import generate_home
+from avgen_sim.navgraph import NavGraph
+from avgen_sim.world import SceneLibrary
+
+
+def bench_scene_build(n: int = 10) -> float:
+    times = []
+    for seed in range(1000, 1000 + n):
+        t = time.perf_counter()
+        g = NavGraph(generate_home(seed))
+        g.distances_from(0)
+        times.append(time.perf_counter() - t)
+    return float(np.median(times) * 1e3)
+
+
+def bench_depth(library: SceneLibrary, n: int = 300) -> float:
+    rng = np.random.default_rng(0)
+    times = []
+    ids = scene_ids("test")
+    for i in range(n):
+        entry = library.get(ids[i % len(ids)])
+        node = int(rng.integers(entry.graph.num_nodes))
+        x, y = entry.graph.positions[node] + rng.uniform(-0.2, 0.2, 2)
+        t = time.perf_counter()
+        entry.depth.render(float(x), float(y), float(rng.uniform(-np.pi, np.pi)))
+        times.append(time.perf_counter() - t)
+    return float(np.median(times) * 1e3)
+
+
+def bench_steps(library: SceneLibrary, envs: int, steps: int, cache: int, warmup: int) -> tuple[float, dict]:
+    sampler = EpisodeSampler(library, scene_ids("train")[:10], sounds.split_ids("train"), seed=0)
+    env = BatchedNavEnv(library, sampler, envs, EnvConfig(observations=("depth", "pose"), depth_cache_size=cache))
+    env.reset()
+    rng = np.random.default_rng(1)
+    actions = rng.choice(4, size=(warmup + steps, envs), p=[0.02, 0.58, 0.2, 0.2])
+    for a in actions[:warmup]:
+        env.step(a)
+    t = time.perf_counter()
+    for a in actions[warmup:]:
+        env.step(a)
+    dt = time.perf_counter() - t
+    return envs * steps / dt, env.depth_cache_stats
+
+
+@tool
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="ros2 run avgen_sim benchmark", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--envs", type=int, default=32, help="environments stepped together (default 32)")
+    p.add_argument("--steps", type=int, default=300, help="timed batched steps (default 300)")
+    p.add_argument("--all-cores", action="store_true", help="do not pin to one CPU core")
+    p.add_argument("--quick", action="store_true", help="fewer repetitions (for tests)")
+    args = p.parse_args(argv)
+    cpu = None if args.all_cores else pin_to_one_core()
+    library = SceneLibrary()
+    steps = 30 if args.quick else args.steps
+    result: dict = {"machine": platform.processor() or platform.machine(), "pinned_cpu": cpu, "envs": args.envs}
+    result["scene_build_ms"] = round(bench_scene_build(3 if args.quick else 10), 2)
+    result["depth_ms"] = round(bench_depth(library, 30 if args.quick else 300), 3)
+    sps, stats = bench_steps(library, args.envs, steps, 4096, warmup=50 if args.quick else 400)
+    result["steps_per_second"] = round(sps, 1)
+    result["depth_cache"] = stats
+    sps_cold, _ = bench_steps(library, args.envs, max(5, steps // 10), 1, warmup=2)
+    result["steps_per_second_uncached"] = round(sps_cold, 1)
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
