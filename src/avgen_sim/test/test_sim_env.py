@@ -39,12 +39,13 @@ def test_batched_equals_independent_single_envs(library):
     rng = np.random.default_rng(0)
     actions = rng.choice(4, size=(60, 6), p=[0.02, 0.6, 0.19, 0.19])
     batch = BatchedNavEnv(library, eps, 6, autoreset=False)
-    obs_b = batch.reset(eps)
+    batch.reset(eps)
     singles = [BatchedNavEnv(library, [e], 1, autoreset=False) for e in eps]
-    obs_s = [s.reset() for s in singles]
+    for s in singles:
+        s.reset()
     done = np.zeros(6, dtype=bool)
     for a in actions:
-        ob, rb, tb, trb, _ = batch.step(np.where(done, TURN_LEFT, a))
+        ob, rb, _tb, _trb, _ = batch.step(np.where(done, TURN_LEFT, a))
         for i, s in enumerate(singles):
             if done[i]:
                 continue
@@ -53,8 +54,6 @@ def test_batched_equals_independent_single_envs(library):
             assert np.array_equal(ob["depth"][i], os_["depth"][0])
             assert np.allclose(ob["pose"][i], os_["pose"][0])
             done[i] |= bool(ts[0])
-        del obs_b, obs_s
-        obs_b = obs_s = None
 
 
 def test_rewards_follow_geodesic_progress(library):
@@ -114,5 +113,5 @@ def test_autoreset_reports_metrics_and_starts_the_next_episode(library):
 def test_bad_actions_are_rejected(library):
     env = BatchedNavEnv(library, load_split("val_unheard")[:1], 1)
     env.reset()
-    with pytest.raises(ValueError, match="actions must be in 0..3"):
+    with pytest.raises(ValueError, match=r"actions must be in 0\.\.3"):
         env.step(np.array([7]))

@@ -38,7 +38,7 @@ def episodes():
 
 def run(env: BatchedNavEnv, policy) -> dict:
     while True:
-        _, _, term, trunc, info = env.step(policy(env))
+        _, _, _term, _trunc, info = env.step(policy(env))
         if "metrics" in info:
             return info["metrics"][0]
 
@@ -94,7 +94,7 @@ def test_step_limit_fails_the_episode(library, episodes):
     env = BatchedNavEnv(library, [episodes[2]], 1, autoreset=False)
     env.reset()
     env.max_steps[0] = 7
-    for i in range(7):
+    for _i in range(7):
         _, _, term, trunc, info = env.step(np.array([TURN_RIGHT]))
     assert not term[0] and trunc[0] and info["metrics"][0]["success"] == 0.0
     assert info["metrics"][0]["num_actions"] == 7

@@ -138,7 +138,7 @@ def test_soundspaces_action_semantics():
     assert graph.positions[node[0]].tolist() == [1.0, 0.0] and heading[0] == 0 and not hit[0]
     node, heading, hit = graph.step(node, heading, np.array([TURN_LEFT]))  # now facing +y: a wall
     assert heading[0] == 1
-    node2, heading2, hit2 = graph.step(node, heading, np.array([MOVE_FORWARD]))
+    node2, _heading2, hit2 = graph.step(node, heading, np.array([MOVE_FORWARD]))
     assert node2[0] == node[0] and hit2[0]  # into the wall: stays, collision
     _, heading3, _ = graph.step(node, heading, np.array([TURN_RIGHT]))
     assert heading3[0] == 0
