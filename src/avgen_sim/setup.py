@@ -21,7 +21,10 @@ setup(
         "console_scripts": [
             "benchmark = avgen_sim.tools.benchmark:main",
             "make_benchmark = avgen_sim.tools.make_benchmark:main",
+            "render_audio = avgen_sim.tools.render_audio:main",
+            "render_rir = avgen_sim.tools.render_rir:main",
             "show_scene = avgen_sim.tools.show_scene:main",
+            "sounds = avgen_sim.tools.sounds:main",
         ],
     },
 )

@@ -8,7 +8,8 @@ gymnasium environment on top of it.
 
 Observations (dict): ``depth`` (H, W, 1) float32 metres (REP-118), ``pose`` (3,) float32 odometry
 (x, y, yaw) in the episode's ``odom`` frame (the start pose is the origin, as a robot's odometry),
-and ``audio`` (2, samples) float32 when an audio provider is attached (the acoustics module).
+and with an audio provider attached (:class:`avgen_sim.audio.AudioRenderer`): ``audio`` (2,
+samples) float32, ``spectrogram`` (65, 26, 2) and ``intensity`` () (:mod:`avgen_sim.features`).
 Rewards as SoundSpaces: ``success_reward`` for STOP at the goal, ``distance_reward_scale`` per
 metre of geodesic progress, ``slack_reward`` every step.
 """
@@ -112,8 +113,8 @@ class BatchedNavEnv:
         self.num_envs = num_envs
         self.audio = audio
         self.autoreset = autoreset
-        if "audio" in self.config.observations and audio is None:
-            raise ValueError("the 'audio' observation needs an audio provider")
+        if {"audio", "spectrogram", "intensity"} & set(self.config.observations) and audio is None:
+            raise ValueError("audio observations need an audio provider (avgen_sim.audio.AudioRenderer)")
         self._sampler = episodes if isinstance(episodes, EpisodeSampler) else None
         self._fixed = None if self._sampler else list(episodes)
         if self._fixed is not None and not self._fixed:
@@ -255,11 +256,17 @@ class BatchedNavEnv:
             obs["depth"] = self.depth(envs)[..., None]
         if "pose" in keys:
             obs["pose"] = self.odom_pose(envs).astype(np.float32)
-        if "audio" in keys:
+        if "audio" in keys or "spectrogram" in keys or "intensity" in keys:
             pose = self.map_pose(envs)
-            obs["audio"] = self.audio.render(
-                envs, [self.entry(e) for e in envs.tolist()], pose[:, :2], pose[:, 2], self.steps[envs]
-            )
+            entries = [self.entry(e) for e in envs.tolist()]
+            if "audio" in keys:
+                obs["audio"] = self.audio.render(envs, entries, pose[:, :2], pose[:, 2], self.steps[envs])
+            if "spectrogram" in keys or "intensity" in keys:
+                spec, value = self.audio.render_features(envs, entries, pose[:, :2], pose[:, 2], self.steps[envs])
+                if "spectrogram" in keys:
+                    obs["spectrogram"] = spec
+                if "intensity" in keys:
+                    obs["intensity"] = value
         return obs
 
     # -- stepping -----------------------------------------------------------------------------
@@ -351,6 +358,11 @@ class AudioNavEnv(gym.Env):
             spaces["pose"] = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
         if "audio" in keys:
             spaces["audio"] = gym.spaces.Box(-np.inf, np.inf, (2, audio.samples_per_step), np.float32)
+        if "spectrogram" in keys:
+            frames = 1 + audio.samples_per_step // 160
+            spaces["spectrogram"] = gym.spaces.Box(0, np.inf, (65, -(-frames // 4), 2), np.float32)
+        if "intensity" in keys:
+            spaces["intensity"] = gym.spaces.Box(0, np.inf, (), np.float32)
         self.observation_space = gym.spaces.Dict(spaces)
         self.action_space = gym.spaces.Discrete(4)
         self._sampler = episodes if isinstance(episodes, EpisodeSampler) else None

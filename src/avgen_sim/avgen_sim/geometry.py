@@ -88,19 +88,23 @@ def ray_box_intervals(origin: np.ndarray, dirs: np.ndarray, boxes: np.ndarray) -
         tx1 = (boxes[None, :, 2] - ox) * inv_x
         ty0 = (boxes[None, :, 1] - oy) * inv_y
         ty1 = (boxes[None, :, 3] - oy) * inv_y
-    # Rays parallel to an axis: inside the slab -> (-inf, inf), outside -> empty.
+    tmin_x, tmax_x = np.minimum(tx0, tx1), np.maximum(tx0, tx1)
+    tmin_y, tmax_y = np.minimum(ty0, ty1), np.maximum(ty0, ty1)
+    # Rays parallel to an axis: inside the slab -> (-inf, inf), outside -> empty (inf, -inf).
     par_x = ~np.isfinite(inv_x)
     if par_x.any():
         inside = (boxes[None, :, 0] <= ox) & (ox <= boxes[None, :, 2])
-        tx0 = np.where(par_x, np.where(inside, -np.inf, np.inf), tx0)
-        tx1 = np.where(par_x, np.where(inside, np.inf, -np.inf), tx1)
+        par_x = np.broadcast_to(par_x, tmin_x.shape)
+        tmin_x = np.where(par_x, np.where(inside, -np.inf, np.inf), tmin_x)
+        tmax_x = np.where(par_x, np.where(inside, np.inf, -np.inf), tmax_x)
     par_y = ~np.isfinite(inv_y)
     if par_y.any():
         inside = (boxes[None, :, 1] <= oy) & (oy <= boxes[None, :, 3])
-        ty0 = np.where(par_y, np.where(inside, -np.inf, np.inf), ty0)
-        ty1 = np.where(par_y, np.where(inside, np.inf, -np.inf), ty1)
-    t_enter = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
-    t_exit = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
+        par_y = np.broadcast_to(par_y, tmin_y.shape)
+        tmin_y = np.where(par_y, np.where(inside, -np.inf, np.inf), tmin_y)
+        tmax_y = np.where(par_y, np.where(inside, np.inf, -np.inf), tmax_y)
+    t_enter = np.maximum(tmin_x, tmin_y)
+    t_exit = np.minimum(tmax_x, tmax_y)
     return t_enter, t_exit
 
 

@@ -37,3 +37,78 @@ def test_bad_scene_is_one_line_error():
     assert result.returncode == 1
     assert result.stderr.strip().count("\n") == 0
     assert "cannot read map YAML" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_render_rir_writes_a_two_channel_wav_and_reports_json(tmp_path):
+    import soundfile
+
+    out = tmp_path / "rir.wav"
+    result = run(
+        "render_rir",
+        "--scene",
+        "home-v1-00069",
+        "--source",
+        "7",
+        "5",
+        "--listener",
+        "2",
+        "10",
+        "--heading",
+        "90",
+        "--out",
+        str(out),
+        "--json",
+    )
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    data, rate = soundfile.read(out)
+    assert rate == 16000 and data.shape[1] == 2 and data.shape[0] == info["samples"]
+    assert abs(info["arrival_time_s"] - info["path_length_m"] / 343.0) < 2e-3
+    assert info["rt60_eyring_s"] > 0.1 and info["level_db"] < 40
+
+
+def test_render_audio_and_sounds_tools(tmp_path):
+    import soundfile
+
+    out = tmp_path / "heard.wav"
+    result = run(
+        "render_audio",
+        "--scene",
+        "home-v1-00069",
+        "--source",
+        "7",
+        "5",
+        "--listener",
+        "8",
+        "5",
+        "--sound",
+        "telephone_2",
+        "--seconds",
+        "2",
+        "--out",
+        str(out),
+    )
+    assert result.returncode == 0, result.stderr
+    data, rate = soundfile.read(out)
+    assert rate == 16000 and data.shape == (32000, 2)
+    listing = run("sounds")
+    assert listing.returncode == 0 and len(listing.stdout.splitlines()) == 102
+
+
+def test_render_rir_refuses_a_source_outside_the_scene(tmp_path):
+    result = run(
+        "render_rir",
+        "--scene",
+        "home-v1-00069",
+        "--source",
+        "70",
+        "5",
+        "--listener",
+        "2",
+        "10",
+        "--out",
+        str(tmp_path / "x.wav"),
+    )
+    assert result.returncode == 1
+    assert "sound source (70.00, 5.00) is outside scene home-v1-00069" in result.stderr
+    assert "Traceback" not in result.stderr

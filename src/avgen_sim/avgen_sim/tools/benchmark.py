@@ -5,6 +5,11 @@
 - ``steps_per_second``: batched low-level steps with a depth observation every step, after the
   depth cache has warmed up (random agents, ``--envs`` at once).
 - ``steps_per_second_uncached``: the same with every depth image rendered (cache of one image).
+- ``brir_ms_median``: one cold binaural RIR at a grid pose (every node and heading of test
+  episodes; the per-source path field, computed once per episode, is ``source_field_ms``).
+- ``audio_steps_per_second``: full low-level steps with depth + audio + spectrogram + intensity,
+  warm cache (the same episodes and actions replayed); ``audio_steps_per_second_cold`` the
+  first pass, where every new pose renders its BRIR, audio and features.
 
 Runs pinned to one CPU core unless ``--all-cores``.
 """
@@ -19,9 +24,11 @@ import time
 import numpy as np
 
 from avgen_sim import sounds
+from avgen_sim.acoustics import BRIRModel
+from avgen_sim.audio import AudioRenderer
 from avgen_sim.cli import pin_to_one_core, tool
 from avgen_sim.env import BatchedNavEnv, EnvConfig
-from avgen_sim.episodes import EpisodeSampler, scene_ids
+from avgen_sim.episodes import EpisodeSampler, load_split, resolve, scene_ids
 from avgen_sim.homes import generate_home
 from avgen_sim.navgraph import NavGraph
 from avgen_sim.world import SceneLibrary
@@ -66,6 +73,47 @@ def bench_steps(library: SceneLibrary, envs: int, steps: int, cache: int, warmup
     return envs * steps / dt, env.depth_cache_stats
 
 
+def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float]:
+    times, fields = [], []
+    for ep in load_split("test_unheard")[:: max(1, 1000 // episodes)][:episodes]:
+        res = resolve(ep, library)
+        g = res.entry.graph
+        model = BRIRModel(res.entry.scene)
+        source = g.positions[res.goal_node]
+        t = time.perf_counter()
+        model.acoustics.source_field(source)
+        fields.append(time.perf_counter() - t)
+        for n in range(g.num_nodes):
+            for h in range(4):
+                t = time.perf_counter()
+                model.brir(source, g.positions[n], h * np.pi / 2)
+                times.append(time.perf_counter() - t)
+    return float(np.median(times) * 1e3), float(np.median(fields) * 1e3)
+
+
+def bench_audio_steps(library: SceneLibrary, envs: int, steps: int) -> tuple[float, float]:
+    sampler = EpisodeSampler(library, scene_ids("train")[:10], sounds.split_ids("train"), seed=3)
+    episodes = [sampler.sample() for _ in range(envs)]
+    audio = AudioRenderer()
+    actions = np.random.default_rng(2).choice(4, size=(steps, envs), p=[0.0, 0.6, 0.2, 0.2])
+    rates = []
+    for _ in range(2):  # cold pass, then the same episodes and actions again: warm
+        env = BatchedNavEnv(
+            library,
+            episodes,
+            envs,
+            EnvConfig(observations=("depth", "pose", "audio", "spectrogram", "intensity")),
+            audio=audio,
+            autoreset=False,
+        )
+        env.reset(episodes)
+        t = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        rates.append(envs * steps / (time.perf_counter() - t))
+    return rates[1], rates[0]
+
+
 @tool
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
@@ -87,6 +135,12 @@ def main(argv: list[str] | None = None) -> int:
     result["depth_cache"] = stats
     sps_cold, _ = bench_steps(library, args.envs, max(5, steps // 10), 1, warmup=2)
     result["steps_per_second_uncached"] = round(sps_cold, 1)
+    brir_ms, field_ms = bench_brir(library, 2 if args.quick else 8)
+    result["brir_ms_median"] = round(brir_ms, 3)
+    result["source_field_ms"] = round(field_ms, 2)
+    warm, cold = bench_audio_steps(library, args.envs, 20 if args.quick else 150)
+    result["audio_steps_per_second"] = round(warm, 1)
+    result["audio_steps_per_second_cold"] = round(cold, 1)
     print(json.dumps(result, indent=1))
     return 0
 

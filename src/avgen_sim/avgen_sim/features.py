@@ -1,0 +1,72 @@
+"""Audio features of one step, shared by perception, training and evaluation (one definition).
+
+- :func:`spectrogram`: |STFT| (n_fft 512, hop 160, window 400 Hann, centred, zero padded) per
+  ear, mean-pooled over 4 x 4 blocks (zero padded at the edges, as skimage's block_reduce),
+  log1p -> (65, 26, 2) for 1 s at 16 kHz, (65, 69, 2) at 44.1 kHz (SoundSpaces / AV-WaN).
+- :func:`intensity`: AV-WaN's acoustic-map value: mean square over 150 samples of both ears,
+  starting at the first sample whose magnitude exceeds 10 % of the peak.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+N_FFT = 512
+HOP = 160
+WIN = 400
+POOL = 4
+INTENSITY_SAMPLES = 150
+INTENSITY_THRESHOLD = 0.1
+
+
+@functools.lru_cache(maxsize=8)
+def _window() -> np.ndarray:
+    w = np.zeros(N_FFT)
+    start = (N_FFT - WIN) // 2  # the window is centred in the FFT frame, as librosa does
+    w[start : start + WIN] = np.hanning(WIN + 1)[:-1]  # periodic Hann
+    return w
+
+
+def stft_magnitude(audio: np.ndarray) -> np.ndarray:
+    """|STFT| of (..., samples) -> (..., 257, frames), centred frames with zero padding."""
+    audio = np.asarray(audio, dtype=np.float64)
+    pad = N_FFT // 2
+    padded = np.pad(audio, [(0, 0)] * (audio.ndim - 1) + [(pad, pad)])
+    frames = 1 + (padded.shape[-1] - N_FFT) // HOP
+    idx = np.arange(N_FFT)[None, :] + HOP * np.arange(frames)[:, None]
+    windowed = padded[..., idx] * _window()
+    return np.abs(np.fft.rfft(windowed, axis=-1)).swapaxes(-1, -2)
+
+
+def block_mean(x: np.ndarray, block: int = POOL) -> np.ndarray:
+    """Mean over block x block tiles of the last two axes, zero padding partial tiles."""
+    *lead, h, w = x.shape
+    ph, pw = -h % block, -w % block
+    x = np.pad(x, [(0, 0)] * len(lead) + [(0, ph), (0, pw)])
+    H, W = x.shape[-2] // block, x.shape[-1] // block
+    return x.reshape(*lead, H, block, W, block).mean(axis=(-3, -1))
+
+
+def spectrogram(audio: np.ndarray) -> np.ndarray:
+    """(2, samples) binaural audio (or (B, 2, samples)) -> (65, frames/4, 2) float32 features."""
+    audio = np.asarray(audio)
+    if audio.shape[-2] != 2:
+        raise ValueError(f"binaural audio must have 2 channels on axis -2, got shape {audio.shape}")
+    pooled = np.log1p(block_mean(stft_magnitude(audio)))
+    return np.moveaxis(pooled, -3, -1).astype(np.float32)
+
+
+def intensity(audio: np.ndarray) -> float | np.ndarray:
+    """AV-WaN acoustic intensity of (2, samples) audio, or of a batch (B, 2, samples)."""
+    audio = np.asarray(audio, dtype=np.float64)
+    batch = audio.reshape(-1, audio.shape[-2], audio.shape[-1])
+    mag = np.abs(batch).max(axis=1)  # (B, samples): loudest ear per sample
+    peak = mag.max(axis=1, keepdims=True)
+    start = np.argmax(mag > INTENSITY_THRESHOLD * peak, axis=1)
+    idx = np.minimum(start[:, None] + np.arange(INTENSITY_SAMPLES)[None, :], batch.shape[-1] - 1)
+    seg = np.take_along_axis(batch, idx[:, None, :].repeat(batch.shape[1], axis=1), axis=2)
+    value = np.mean(seg**2, axis=(1, 2))
+    value = np.where(peak[:, 0] > 0, value, 0.0)
+    return float(value[0]) if audio.ndim == 2 else value.reshape(audio.shape[:-2])

@@ -1,0 +1,190 @@
+"""Two ears on a head: how one arrival (a delayed, scaled impulse from a direction) reaches the
+left and right ear.
+
+:class:`SphericalHead` is Brown & Duda's (1998) structural model: per ear a delay (Woodworth's
+ray-tracing formula, so the interaural time difference is ``a/c (psi + sin psi)``) and a
+one-pole/one-zero head-shadow filter ``H(s, alpha) = (1 + alpha s / 2w0) / (1 + s / 2w0)``,
+``w0 = c / a``, whose high-frequency gain ``alpha`` goes from 2 (+6 dB, ear facing the source)
+to 0.1 (-20 dB, shadowed). ``H`` is linear in alpha, ``H = P + alpha (1 - P)`` with the fixed
+low-pass ``P``, so all arrivals of a response are rendered with two impulse trains per ear and
+one fixed filter: exact for any number of arrivals, at the cost of one IIR pass.
+
+:class:`SofaHRTF` uses a measured head instead: HRIRs from a SOFA file (AES69,
+``SimpleFreeFieldHRIR`` convention), nearest measured direction per arrival.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import signal
+
+from avgen_sim.errors import SoundError
+
+SPEED_OF_SOUND = 343.0
+FRAC_TAPS = 16  # windowed-sinc fractional delay kernel length
+
+
+@functools.lru_cache(maxsize=16)
+def _head_lowpass(w0: float, sample_rate: int) -> tuple[np.ndarray, np.ndarray]:
+    return signal.bilinear([1.0], [1.0 / (2 * w0), 1.0], fs=sample_rate)
+
+
+def fractional_kernels(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Windowed-sinc (Lanczos) kernels placing unit impulses at fractional sample times ``t``.
+
+    Returns (start index (M,), kernels (M, FRAC_TAPS)); kernel k of arrival i lands on sample
+    ``start[i] + k``. The kernel is centred on t, so the energy peak is at t."""
+    half = FRAC_TAPS // 2
+    base = np.floor(t).astype(np.int64)
+    frac = t - base
+    n = np.arange(-half + 1, half + 1)  # taps relative to floor(t)
+    x = n[None, :] - frac[:, None]
+    kernels = np.sinc(x) * np.sinc(x / half)
+    return base - half + 1, kernels
+
+
+def scatter(out: np.ndarray, start: np.ndarray, kernels: np.ndarray, weights: np.ndarray) -> None:
+    """Add ``weights[i] * kernels[i]`` at ``start[i]`` into ``out`` (clipped to its length)."""
+    idx = start[:, None] + np.arange(kernels.shape[1])[None, :]
+    vals = kernels * weights[:, None]
+    ok = (idx >= 0) & (idx < len(out))
+    np.add.at(out, idx[ok], vals[ok])
+
+
+def ear_angles(directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Angles [rad] between arrival directions (M, 3) in the head frame (x forward, y left, z up)
+    and the left (+y) and right (-y) ear axes."""
+    d = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    left = np.arccos(np.clip(d[:, 1], -1.0, 1.0))
+    right = np.arccos(np.clip(-d[:, 1], -1.0, 1.0))
+    return left, right
+
+
+@dataclass(frozen=True)
+class SphericalHead:
+    radius: float = 0.0875  # m, average adult head
+    alpha_min: float = 0.1
+    theta_min_deg: float = 150.0
+    speed_of_sound: float = SPEED_OF_SOUND
+
+    def ear_delay(self, theta: np.ndarray) -> np.ndarray:
+        """Woodworth delay [s] of an ear for arrivals at angle theta from its axis (vs the head
+        centre): negative when the ear faces the source."""
+        a_c = self.radius / self.speed_of_sound
+        return np.where(theta < np.pi / 2, -a_c * np.cos(theta), a_c * (theta - np.pi / 2))
+
+    def shadow_alpha(self, theta: np.ndarray) -> np.ndarray:
+        return (1 + self.alpha_min / 2) + (1 - self.alpha_min / 2) * np.cos(
+            theta / np.deg2rad(self.theta_min_deg) * np.pi
+        )
+
+    def lowpass(self, sample_rate: int) -> tuple[np.ndarray, np.ndarray]:
+        """Digital P(z) (bilinear transform of 1 / (1 + s / 2w0))."""
+        return _head_lowpass(self.speed_of_sound / self.radius, sample_rate)
+
+    def render(
+        self,
+        times: np.ndarray,
+        amplitudes: np.ndarray,
+        directions: np.ndarray,
+        length: int,
+        sample_rate: int,
+        lowpass_weights: np.ndarray | None = None,
+        diffraction_lp: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """(2, length) impulse response of arrivals (times [s], amplitudes, head-frame directions).
+
+        ``lowpass_weights`` w in [0, 1] blend each arrival with a low-passed copy (diffraction
+        loses high frequencies): response = (1 - w) x + w LP(x), again linear, again trains."""
+        b, a = self.lowpass(sample_rate)
+        out = np.zeros((2, length))
+        w = np.zeros(len(times)) if lowpass_weights is None else lowpass_weights
+        for ear, theta in enumerate(ear_angles(directions)):
+            t = (times + self.ear_delay(theta)) * sample_rate
+            start, kernels = fractional_kernels(t)
+            alpha = self.shadow_alpha(theta)
+            trains = np.zeros((4, length))
+            scatter(trains[0], start, kernels, amplitudes * (1 - w))  # A: goes through P
+            scatter(trains[1], start, kernels, amplitudes * (1 - w) * alpha)  # B: through 1 - P
+            if diffraction_lp is not None and np.any(w > 0):
+                scatter(trains[2], start, kernels, amplitudes * w)
+                scatter(trains[3], start, kernels, amplitudes * w * alpha)
+            y = signal.lfilter(b, a, trains[0] - trains[1]) + trains[1]
+            if diffraction_lp is not None and np.any(w > 0):
+                low = signal.lfilter(b, a, trains[2] - trains[3]) + trains[3]
+                y += signal.lfilter(*diffraction_lp, low)
+            out[ear] = y
+        return out
+
+
+class SofaHRTF:
+    """Measured HRIRs from a SOFA file (SimpleFreeFieldHRIR), resampled to the model's rate."""
+
+    def __init__(self, path: str | Path, sample_rate: int) -> None:
+        import h5py
+
+        path = Path(path)
+        try:
+            f = h5py.File(path, "r")
+        except OSError as exc:
+            raise SoundError(f"{path}: cannot read SOFA file ({exc})") from None
+        with f:
+            conv = f.attrs.get("SOFAConventions", b"")
+            conv = conv.decode() if isinstance(conv, bytes) else str(conv)
+            if conv != "SimpleFreeFieldHRIR":
+                raise SoundError(
+                    f"{path}: SOFA convention '{conv or 'none'}' is not supported (need SimpleFreeFieldHRIR)"
+                )
+            try:
+                ir = np.asarray(f["Data.IR"], dtype=np.float64)  # (M, R, N)
+                rate = float(np.asarray(f["Data.SamplingRate"]).ravel()[0])
+                pos = np.asarray(f["SourcePosition"], dtype=np.float64)  # (M, 3)
+                pos_type = f["SourcePosition"].attrs.get("Type", b"spherical")
+            except KeyError as exc:
+                raise SoundError(f"{path}: SOFA file lacks {exc}") from None
+        pos_type = pos_type.decode() if isinstance(pos_type, bytes) else str(pos_type)
+        if ir.ndim != 3 or ir.shape[1] != 2:
+            raise SoundError(f"{path}: Data.IR must be (measurements, 2 receivers, samples), got {ir.shape}")
+        if pos_type == "cartesian":
+            dirs = pos / np.linalg.norm(pos, axis=1, keepdims=True)
+        else:  # azimuth (deg, CCW from front), elevation (deg), distance
+            az, el = np.deg2rad(pos[:, 0]), np.deg2rad(pos[:, 1])
+            dirs = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        if int(rate) != sample_rate:
+            g = np.gcd(int(rate), sample_rate)
+            ir = signal.resample_poly(ir, sample_rate // g, int(rate) // g, axis=2)
+        # Remove the common onset so the file's measurement distance does not add a delay.
+        onset = int(np.argmax(np.abs(ir).max(axis=(0, 1)) > 0.05 * np.abs(ir).max()))
+        self.ir = ir[:, :, max(0, onset - FRAC_TAPS) :]
+        self.directions = dirs
+        self.path = path
+
+    def render(
+        self,
+        times: np.ndarray,
+        amplitudes: np.ndarray,
+        directions: np.ndarray,
+        length: int,
+        sample_rate: int,
+        lowpass_weights: np.ndarray | None = None,
+        diffraction_lp: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        d = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        nearest = np.argmax(d @ self.directions.T, axis=1)
+        start, kernels = fractional_kernels(times * sample_rate)
+        out = np.zeros((2, length))
+        for i in range(len(times)):
+            for ear in range(2):
+                k = np.convolve(kernels[i], self.ir[nearest[i], ear]) * amplitudes[i]
+                lo = start[i]
+                seg_lo, seg_hi = max(lo, 0), min(lo + len(k), length)
+                if seg_hi > seg_lo:
+                    out[ear, seg_lo:seg_hi] += k[seg_lo - lo : seg_hi - lo]
+        if lowpass_weights is not None and diffraction_lp is not None and np.any(lowpass_weights > 0):
+            mean_w = float(np.average(lowpass_weights, weights=np.abs(amplitudes)))
+            out = (1 - mean_w) * out + mean_w * signal.lfilter(*diffraction_lp, out, axis=1)
+        return out
