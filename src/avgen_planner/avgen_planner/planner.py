@@ -130,7 +130,9 @@ class PlanStep:
 class Lattice:
     """The planning lattice anchored at a pose over an occupancy map (see the module docstring).
 
-    ``open[d, i, j]``: the agent can move from node (i - R, j - R) in direction d."""
+    ``open[d, i, j]``: the agent can move from node (i - R, j - R) in direction d. ``bumps``: (B, 2)
+    odom points of edges found blocked by collisions; ``obstacles``: a bool grid of the map's shape
+    to use instead of ``occupancy.obstacles()`` (ground truth, in tests and studies)."""
 
     def __init__(
         self,

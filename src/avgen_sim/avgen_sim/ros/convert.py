@@ -1,0 +1,159 @@
+"""Message <-> NumPy conversions (REP-103 / REP-105 / REP-118), one implementation for all nodes.
+
+Each ``from_msg`` function validates and raises ValueError with a sentence a user can act on;
+nodes turn it into a rate-limited warning and drop the message.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Quaternion
+from nav_msgs.msg import OccupancyGrid, Odometry
+from sensor_msgs.msg import CameraInfo, Image
+
+from avgen_msgs.msg import AcousticGrid, BinauralAudio
+
+
+def stamp(seconds: float) -> Time:
+    sec = math.floor(seconds)
+    return Time(sec=int(sec), nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
+
+
+def seconds(t: Time) -> float:
+    return t.sec + t.nanosec * 1e-9
+
+
+def yaw_quaternion(yaw: float) -> Quaternion:
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+
+
+def quaternion_yaw(q: Quaternion) -> float:
+    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+
+# -- depth ---------------------------------------------------------------------------------------
+def depth_to_msg(depth: np.ndarray, time: Time, frame_id: str) -> Image:
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    msg = Image(height=depth.shape[0], width=depth.shape[1], encoding="32FC1", is_bigendian=0, step=depth.shape[1] * 4)
+    msg.header.stamp, msg.header.frame_id = time, frame_id
+    msg.data = depth.tobytes()
+    return msg
+
+
+def msg_to_depth(msg: Image, expected: tuple[int, int] | None = None) -> np.ndarray:
+    """REP-118 depth image -> (H, W) float32 metres. 32FC1 as is; 16UC1 millimetres (0 -> NaN)."""
+    if expected is not None and (msg.height, msg.width) != tuple(expected):
+        raise ValueError(f"depth image is {msg.width}x{msg.height}, expected {expected[1]}x{expected[0]}")
+    if msg.encoding == "32FC1":
+        dtype, scale = np.dtype("<f4" if not msg.is_bigendian else ">f4"), 1.0
+    elif msg.encoding == "16UC1":
+        dtype, scale = np.dtype("<u2" if not msg.is_bigendian else ">u2"), 1e-3
+    else:
+        raise ValueError(f"depth encoding '{msg.encoding}' is not supported (32FC1 metres or 16UC1 millimetres)")
+    row = msg.width * dtype.itemsize
+    if msg.step < row or len(msg.data) < msg.step * msg.height:
+        raise ValueError(
+            f"depth image data is {len(msg.data)} bytes, expected {msg.step * msg.height} "
+            f"(step {msg.step}, height {msg.height})"
+        )
+    raw = np.frombuffer(bytes(msg.data), dtype=np.uint8)[: msg.step * msg.height].reshape(msg.height, msg.step)
+    depth = raw[:, :row].copy().view(dtype).reshape(msg.height, msg.width).astype(np.float32)
+    if msg.encoding == "16UC1":
+        depth = np.where(depth == 0, np.nan, depth * scale).astype(np.float32)
+    return depth
+
+
+def camera_info(camera, time: Time, frame_id: str) -> CameraInfo:
+    k = camera.intrinsics()
+    msg = CameraInfo(height=camera.height, width=camera.width, distortion_model="plumb_bob")
+    msg.header.stamp, msg.header.frame_id = time, frame_id
+    msg.d = [0.0] * 5
+    msg.k = k.ravel().tolist()
+    msg.r = np.eye(3).ravel().tolist()
+    msg.p = np.hstack([k, np.zeros((3, 1))]).ravel().tolist()
+    return msg
+
+
+# -- audio ---------------------------------------------------------------------------------------
+def audio_to_msg(audio: np.ndarray, sample_rate: int, time: Time, frame_id: str) -> BinauralAudio:
+    audio = np.ascontiguousarray(audio, dtype=np.float32)
+    msg = BinauralAudio(sample_rate=int(sample_rate), channels=audio.shape[0], samples_per_channel=audio.shape[1])
+    msg.header.stamp, msg.header.frame_id = time, frame_id
+    msg.data = audio.ravel()
+    return msg
+
+
+def msg_to_audio(msg: BinauralAudio, sample_rate: int | None = None) -> np.ndarray:
+    """BinauralAudio -> (2, N) float32; ValueError for the wrong channel count, rate or length."""
+    if msg.channels != 2:
+        raise ValueError(f"audio has {msg.channels} channels, expected 2 (binaural: left, right)")
+    if sample_rate is not None and msg.sample_rate != sample_rate:
+        raise ValueError(f"audio sample rate is {msg.sample_rate} Hz, expected {sample_rate} Hz")
+    data = np.asarray(msg.data, dtype=np.float32)
+    if data.size != msg.channels * msg.samples_per_channel:
+        raise ValueError(
+            f"audio has {data.size} samples, expected channels x samples_per_channel = "
+            f"{msg.channels * msg.samples_per_channel}"
+        )
+    audio = data.reshape(msg.channels, msg.samples_per_channel)
+    if not np.isfinite(audio).all():
+        raise ValueError("audio contains NaN or Inf samples")
+    return audio
+
+
+# -- odometry ------------------------------------------------------------------------------------
+def pose_to_odom(pose: np.ndarray, time: Time, frame_id: str = "odom", child: str = "base_link") -> Odometry:
+    msg = Odometry()
+    msg.header.stamp, msg.header.frame_id, msg.child_frame_id = time, frame_id, child
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(pose[0]), float(pose[1])
+    msg.pose.pose.orientation = yaw_quaternion(float(pose[2]))
+    return msg
+
+
+def odom_to_pose(msg: Odometry) -> np.ndarray:
+    p = msg.pose.pose
+    pose = np.array([p.position.x, p.position.y, quaternion_yaw(p.orientation)])
+    if not np.isfinite(pose).all():
+        raise ValueError("odometry pose contains NaN or Inf")
+    return pose
+
+
+# -- grids ---------------------------------------------------------------------------------------
+def occupancy_to_msg(
+    values: np.ndarray, resolution: float, origin: tuple[float, float], time: Time, frame_id: str = "odom"
+) -> OccupancyGrid:
+    """int8 grid [row = y, col = x] (0..100, -1 unknown) -> OccupancyGrid (row-major from origin)."""
+    msg = OccupancyGrid()
+    msg.header.stamp, msg.header.frame_id = time, frame_id
+    msg.info.map_load_time = time
+    msg.info.resolution = float(resolution)
+    msg.info.height, msg.info.width = int(values.shape[0]), int(values.shape[1])
+    msg.info.origin.position.x, msg.info.origin.position.y = float(origin[0]), float(origin[1])
+    msg.info.origin.orientation.w = 1.0
+    msg.data = np.ascontiguousarray(values, dtype=np.int8).ravel()
+    return msg
+
+
+def msg_to_occupancy(msg: OccupancyGrid) -> np.ndarray:
+    return np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+
+
+def acoustic_to_msg(
+    values: np.ndarray, resolution: float, origin: tuple[float, float], time: Time, frame_id: str = "odom"
+) -> AcousticGrid:
+    msg = AcousticGrid()
+    msg.header.stamp, msg.header.frame_id = time, frame_id
+    msg.info.map_load_time = time
+    msg.info.resolution = float(resolution)
+    msg.info.height, msg.info.width = int(values.shape[0]), int(values.shape[1])
+    msg.info.origin.position.x, msg.info.origin.position.y = float(origin[0]), float(origin[1])
+    msg.info.origin.orientation.w = 1.0
+    msg.data = np.ascontiguousarray(values, dtype=np.float32).ravel()
+    return msg
+
+
+def msg_to_acoustic(msg: AcousticGrid) -> np.ndarray:
+    return np.asarray(msg.data, dtype=np.float32).reshape(msg.info.height, msg.info.width)
