@@ -17,6 +17,9 @@ setup(
     description="Perception of AV-GeN.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "acoustic_node = avgen_perception.acoustic_node:main",
+            "occupancy_node = avgen_perception.occupancy_node:main",
+        ],
     },
 )

@@ -17,6 +17,8 @@ setup(
     description="Planner of AV-GeN.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "planner_node = avgen_planner.planner_node:main",
+        ],
     },
 )

@@ -330,6 +330,36 @@ class OccupancyMap:
         r0, r1, c0, c1 = (int(np.clip(v, 0, n)) for v in window)
         return (self.occupied[r0:r1, c0:c1] >= t) & (self.explored[r0:r1, c0:c1] >= t)
 
+    # -- as an OccupancyGrid ---------------------------------------------------------------------
+    def to_grid_values(self) -> np.ndarray:
+        """int8 [row = y, col = x] as Nav2 publishes costmaps: 0..100 where explored (the occupancy
+        probability in percent), -1 where never seen."""
+        values = np.rint(self.occupied * 100.0).astype(np.int8)
+        values[self.explored <= 0] = -1
+        return values
+
+    @classmethod
+    def from_grid_values(
+        cls, values: np.ndarray, resolution: float, origin: tuple[float, float], config: OccupancyConfig | None = None
+    ) -> OccupancyMap:
+        """The map an OccupancyGrid message describes (the inverse of :meth:`to_grid_values`)."""
+        values = np.asarray(values)
+        n = values.shape[0]
+        if values.ndim != 2 or values.shape[1] != n:
+            raise ValueError(f"occupancy grid must be square, got {values.shape}")
+        base = config or OccupancyConfig()
+        cfg = OccupancyConfig(**{**base.__dict__, "cell_size": float(resolution), "global_cells": int(n)})
+        expected = cfg.origin
+        if abs(origin[0] - expected[0]) > 1e-6 or abs(origin[1] - expected[1]) > 1e-6:
+            raise ValueError(
+                f"occupancy grid origin {tuple(origin)} is not centred on the odom origin (expected {expected})"
+            )
+        out = cls(cfg)
+        known = values >= 0
+        out.occupied[known] = values[known].astype(np.float32) / 100.0
+        out.explored[known] = 1.0
+        return out
+
     # -- what the network sees -----------------------------------------------------------------
     def egocentric_crop(self, pose: tuple[float, float, float], size: int | None = None) -> np.ndarray:
         """(2, size, size) float32 [occupied, explored] around ``pose``, the agent facing up.

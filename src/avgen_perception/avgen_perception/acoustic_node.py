@@ -1,0 +1,91 @@
+"""acoustic_node: binaural audio + odometry in, the acoustic intensity map out.
+
+  ros2 run avgen_perception acoustic_node --ros-args \\
+      --params-file $(ros2 pkg prefix --share avgen_bringup)/config/acoustic_node.yaml
+
+Subscribes /avgen/audio (avgen_msgs/BinauralAudio), /odom, /avgen/episode. Publishes
+/avgen/acoustic_map (avgen_msgs/AcousticGrid, reliable + transient local; NaN = never visited)
+stamped like the audio it includes. The intensity is avgen_sim.features.intensity, the same
+function training uses. Audio with the wrong channel count, sample rate or length is dropped
+with a rate-limited warning. Parameters: ``acoustic.*`` (AcousticMapConfig), ``sample_rate``,
+``sync.*``, ``frame_id``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+
+from avgen_msgs.msg import AcousticGrid, BinauralAudio, EpisodeStatus
+from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
+from avgen_perception.sync import Pairing, PoseBuffer
+from avgen_sim.ros import convert, qos
+from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
+from avgen_sim.ros.params import declare_config
+
+
+class AcousticNode(Node):
+    def __init__(self) -> None:
+        super().__init__("acoustic_node")
+        self.warn = RateLimitedWarnings(self)
+        self.config = declare_config(self, AcousticMapConfig, "acoustic")
+        self.sample_rate = self.declare_parameter("sample_rate", 16000).value
+        self.frame_id = self.declare_parameter("frame_id", "odom").value
+        tolerance = self.declare_parameter("sync.tolerance", 0.02).value
+        max_jump = self.declare_parameter("sync.max_jump", 2.0).value
+        self.map = AcousticMap(self.config)
+        self.poses = PoseBuffer(tolerance=tolerance, max_jump=max_jump)
+        self.pairing = Pairing(self.poses)
+        self.episode_id = None
+        self.pub = self.create_publisher(AcousticGrid, "/avgen/acoustic_map", qos.MAP)
+        self.create_subscription(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
+        self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
+        self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+
+    def on_episode(self, msg: EpisodeStatus) -> None:
+        if msg.episode_id != self.episode_id:
+            self.episode_id = msg.episode_id
+            self.map.reset()
+            self.poses.clear()
+            self.pairing.clear()
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = convert.odom_to_pose(msg)
+        except ValueError as exc:
+            self.warn(f"odometry dropped: {exc}")
+            return
+        if self.poses.push(convert.seconds(msg.header.stamp), pose):
+            self.warn("odometry jumped (new episode, relocalisation or time reset): starting a new map")
+            self.map.reset()
+        for t, audio, p in self.pairing.pose_arrived():
+            self.integrate(t, audio, p)
+
+    def on_audio(self, msg: BinauralAudio) -> None:
+        try:
+            audio = convert.msg_to_audio(msg, self.sample_rate)
+        except ValueError as exc:
+            self.warn(f"audio dropped: {exc}")
+            return
+        for t, a, p in self.pairing.add(convert.seconds(msg.header.stamp), audio):
+            self.integrate(t, a, p)
+
+    def integrate(self, t: float, audio, pose) -> None:
+        self.map.update(audio, pose)
+        self.pub.publish(
+            convert.acoustic_to_msg(
+                self.map.values, self.config.resolution, self.map.origin, convert.stamp(t), self.frame_id
+            )
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    if cli_help(argv, __doc__):
+        return 0
+    return run(AcousticNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,98 @@
+"""occupancy_node: depth + odometry in, an occupancy grid of the odom frame out.
+
+  ros2 run avgen_perception occupancy_node --ros-args \\
+      --params-file $(ros2 pkg prefix --share avgen_bringup)/config/occupancy_node.yaml
+
+Subscribes /camera/depth/image_raw (sensor_msgs/Image, 32FC1 metres or 16UC1 mm, REP-118),
+/odom (nav_msgs/Odometry), /avgen/episode (a new episode starts a new map). Publishes
+/avgen/occupancy (nav_msgs/OccupancyGrid, reliable + transient local; 0..100 occupied
+probability in percent, -1 unknown, as Nav2's costmaps) stamped like the depth image it
+includes. Depth of the wrong size or encoding is dropped with a rate-limited warning; NaN / Inf
+pixels are ignored (REP-118); an odometry jump starts a new map. Parameters: ``map.*``
+(OccupancyConfig), ``camera.*`` (DepthCamera), ``sync.*``, ``frame_id``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from avgen_msgs.msg import EpisodeStatus
+from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
+from avgen_perception.sync import Pairing, PoseBuffer
+from avgen_sim.depth import DepthCamera
+from avgen_sim.ros import convert, qos
+from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
+from avgen_sim.ros.params import declare_config
+
+
+class OccupancyNode(Node):
+    def __init__(self) -> None:
+        super().__init__("occupancy_node")
+        self.warn = RateLimitedWarnings(self)
+        self.map_config = declare_config(self, OccupancyConfig, "map")
+        self.camera = declare_config(self, DepthCamera, "camera")
+        self.frame_id = self.declare_parameter("frame_id", "odom").value
+        tolerance = self.declare_parameter("sync.tolerance", 0.02).value
+        max_jump = self.declare_parameter("sync.max_jump", 2.0).value
+        self.map = OccupancyMap(self.map_config, self.camera)
+        self.poses = PoseBuffer(tolerance=tolerance, max_jump=max_jump)
+        self.pairing = Pairing(self.poses)
+        self.episode_id = None
+        self.pub = self.create_publisher(OccupancyGrid, "/avgen/occupancy", qos.MAP)
+        self.create_subscription(Image, "/camera/depth/image_raw", self.on_depth, qos.SENSOR)
+        self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
+        self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+
+    def on_episode(self, msg: EpisodeStatus) -> None:
+        if msg.episode_id != self.episode_id:
+            self.episode_id = msg.episode_id
+            self.new_map("new episode " + msg.episode_id)
+
+    def new_map(self, why: str) -> None:
+        self.map.reset()
+        self.poses.clear()
+        self.pairing.clear()
+        self.get_logger().info(f"new map ({why})")
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = convert.odom_to_pose(msg)
+        except ValueError as exc:
+            self.warn(f"odometry dropped: {exc}")
+            return
+        if self.poses.push(convert.seconds(msg.header.stamp), pose):
+            self.warn("odometry jumped (new episode, relocalisation or time reset): starting a new map")
+            self.map.reset()
+        for t, depth, p in self.pairing.pose_arrived():
+            self.integrate(t, depth, p)
+
+    def on_depth(self, msg: Image) -> None:
+        try:
+            depth = convert.msg_to_depth(msg, (self.camera.height, self.camera.width))
+        except ValueError as exc:
+            self.warn(f"depth image dropped: {exc}")
+            return
+        for t, d, p in self.pairing.add(convert.seconds(msg.header.stamp), depth):
+            self.integrate(t, d, p)
+
+    def integrate(self, t: float, depth, pose) -> None:
+        self.map.update(depth, pose)
+        self.pub.publish(
+            convert.occupancy_to_msg(
+                self.map.to_grid_values(), self.map.resolution, self.map.origin, convert.stamp(t), self.frame_id
+            )
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    if cli_help(argv, __doc__):
+        return 0
+    return run(OccupancyNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,142 @@
+"""planner_node: turns the policy's waypoints into low-level actions on the occupancy map.
+
+  ros2 run avgen_planner planner_node --ros-args \\
+      --params-file $(ros2 pkg prefix --share avgen_bringup)/config/planner_node.yaml
+
+Subscribes /avgen/occupancy (nav_msgs/OccupancyGrid), /odom, /avgen/waypoint
+(avgen_msgs/Waypoint), /avgen/episode. Publishes /avgen/action (avgen_msgs/DiscreteAction,
+stamped with the observation it answers), /avgen/plan (nav_msgs/Path in odom) and
+/avgen/decision_request (avgen_msgs/DecisionRequest, with the 9 x 9 navigability mask) when it
+needs a new waypoint; an unanswered request is repeated after ``decision.retry_after`` seconds
+(wall clock). Out-of-range or stale waypoints are dropped with a warning. Parameters:
+``planner.*`` (PlannerConfig), ``decision.*`` (DecisionConfig), ``sync.*``, ``frame_id``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from avgen_msgs.msg import DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
+from avgen_perception.occupancy import OccupancyMap
+from avgen_perception.sync import Pairing, PoseBuffer
+from avgen_planner.decision import DecisionConfig, DecisionLoop, Output
+from avgen_planner.planner import PlannerConfig
+from avgen_sim.ros import convert, qos
+from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
+from avgen_sim.ros.params import declare_config
+
+
+class PlannerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("planner_node")
+        self.warn = RateLimitedWarnings(self)
+        self.loop = DecisionLoop(
+            declare_config(self, PlannerConfig, "planner"), declare_config(self, DecisionConfig, "decision")
+        )
+        self.frame_id = self.declare_parameter("frame_id", "odom").value
+        self.poses = PoseBuffer(
+            tolerance=self.declare_parameter("sync.tolerance", 0.02).value,
+            max_jump=self.declare_parameter("sync.max_jump", 2.0).value,
+        )
+        self.pairing = Pairing(self.poses)
+        self.episode_id = None
+        self.action_pub = self.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
+        self.path_pub = self.create_publisher(Path, "/avgen/plan", qos.COMMAND)
+        self.request_pub = self.create_publisher(DecisionRequest, "/avgen/decision_request", qos.COMMAND)
+        self.create_subscription(OccupancyGrid, "/avgen/occupancy", self.on_map, qos.MAP)
+        self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
+        self.create_subscription(Waypoint, "/avgen/waypoint", self.on_waypoint, qos.COMMAND)
+        self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+        self.create_timer(0.1, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def on_episode(self, msg: EpisodeStatus) -> None:
+        if msg.episode_id != self.episode_id:
+            self.episode_id = msg.episode_id
+            self.loop.reset()
+            self.poses.clear()
+            self.pairing.clear()
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            pose = convert.odom_to_pose(msg)
+        except ValueError as exc:
+            self.warn(f"odometry dropped: {exc}")
+            return
+        if self.poses.push(convert.seconds(msg.header.stamp), pose):
+            self.warn("odometry jumped: forgetting the current waypoint")
+            self.loop.reset()
+        for t, grid, p in self.pairing.pose_arrived():
+            self.step(t, grid, p)
+
+    def on_map(self, msg: OccupancyGrid) -> None:
+        try:
+            occupancy = OccupancyMap.from_grid_values(
+                convert.msg_to_occupancy(msg),
+                msg.info.resolution,
+                (msg.info.origin.position.x, msg.info.origin.position.y),
+            )
+        except ValueError as exc:
+            self.warn(f"occupancy grid dropped: {exc}")
+            return
+        for t, grid, p in self.pairing.add(convert.seconds(msg.header.stamp), occupancy):
+            self.step(t, grid, p)
+
+    def step(self, t: float, occupancy: OccupancyMap, pose: np.ndarray) -> None:
+        self.publish(self.loop.on_step(t, occupancy, pose, time.monotonic()))
+
+    def on_waypoint(self, msg: Waypoint) -> None:
+        try:
+            out = self.loop.on_waypoint(msg.request_id, msg.index, time.monotonic())
+        except ValueError as exc:
+            self.warn(f"waypoint dropped: {exc}")
+            return
+        if out.note and out.action is None and out.request is None:
+            self.get_logger().debug(out.note)
+        self.publish(out)
+
+    def on_timer(self) -> None:
+        out = self.loop.on_timer(time.monotonic())
+        if out.request is not None:
+            self.warn(out.note)
+        self.publish(out)
+
+    def publish(self, out: Output) -> None:
+        if out.stamp is None:
+            return
+        t = convert.stamp(out.stamp)
+        if out.request is not None:
+            req = DecisionRequest(request_id=out.request.request_id, reason=out.request.reason)
+            req.header.stamp, req.header.frame_id = t, self.frame_id
+            req.navigable = [bool(v) for v in out.request.navigable]
+            self.request_pub.publish(req)
+        if out.action is not None:
+            act = DiscreteAction(action=int(out.action))
+            act.header.stamp, act.header.frame_id = t, "base_link"
+            self.action_pub.publish(act)
+        if out.path is not None:
+            path = Path()
+            path.header.stamp, path.header.frame_id = t, self.frame_id
+            for x, y in out.path:
+                ps = PoseStamped()
+                ps.header = path.header
+                ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+                ps.pose.orientation.w = 1.0
+                path.poses.append(ps)
+            self.path_pub.publish(path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    if cli_help(argv, __doc__):
+        return 0
+    return run(PlannerNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
