@@ -118,7 +118,7 @@ def test_nodes_produce_the_grids_of_the_cores(recorded, tmp_path):
 def test_bad_sensor_input_is_warned_about_and_dropped(recorded, tmp_path):
     graph = Graph(tmp_path)
     try:
-        k0, depth, pose, audio = recorded[0]
+        _, depth, pose, audio = recorded[0]
         t = convert.stamp(0.5)
         small = convert.depth_to_msg(depth[:64, :64], t, "camera")
         rgb = convert.depth_to_msg(depth, t, "camera")

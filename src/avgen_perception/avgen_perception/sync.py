@@ -50,12 +50,10 @@ class PoseBuffer:
         if not self.stamps:
             return None
         i = bisect.bisect_left(self.stamps, t)
-        best = None
-        for j in (i - 1, i):
-            if 0 <= j < len(self.stamps) and abs(self.stamps[j] - t) <= self.tolerance:
-                if best is None or abs(self.stamps[j] - t) < abs(self.stamps[best] - t):
-                    best = j
-        return None if best is None else self.poses[best]
+        near = [j for j in (i - 1, i) if 0 <= j < len(self.stamps) and abs(self.stamps[j] - t) <= self.tolerance]
+        if not near:
+            return None
+        return self.poses[min(near, key=lambda j: abs(self.stamps[j] - t))]
 
     def newest(self) -> float | None:
         return self.stamps[-1] if self.stamps else None
