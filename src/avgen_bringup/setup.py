@@ -22,6 +22,7 @@ setup(
     entry_points={
         "console_scripts": [
             "doctor = avgen_bringup.doctor:main",
+            "stack = avgen_bringup.stack:main",
         ],
     },
 )

@@ -6,6 +6,7 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    package_data={package_name: ["configs/*.yaml", "models/*.pt", "models/*.md", "models/*.json"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -17,6 +18,11 @@ setup(
     description="Policies of AV-GeN.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "benchmark = avgen_policy.tools.benchmark:main",
+            "evaluate = avgen_policy.tools.evaluate:main",
+            "policy_node = avgen_policy.policy_node:main",
+            "train = avgen_policy.tools.train:main",
+        ],
     },
 )

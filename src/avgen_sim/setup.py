@@ -24,6 +24,7 @@ setup(
             "render_audio = avgen_sim.tools.render_audio:main",
             "render_rir = avgen_sim.tools.render_rir:main",
             "show_scene = avgen_sim.tools.show_scene:main",
+            "sim_node = avgen_sim.sim_node:main",
             "sounds = avgen_sim.tools.sounds:main",
         ],
     },

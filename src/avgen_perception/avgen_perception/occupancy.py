@@ -311,7 +311,9 @@ class OccupancyMap:
         exp = self.explored[r0:r1, c0:c1]
         # average: first view writes, later views 0.5 / 0.5; max: OR of every view
         fused = np.where(exp > 0, 0.5 * (occ + hit), hit) if cfg.fusion == "average" else np.maximum(occ, hit)
-        occ[seen] = fused[seen]
+        # Kept in whole percent, the resolution of nav_msgs/OccupancyGrid: a map sent over ROS and
+        # rebuilt on the other side is then exactly the map the training code sees.
+        occ[seen] = np.rint(fused[seen] * 100.0) / 100.0
         exp[seen] = 1.0
 
     def local_map(self, depth: np.ndarray) -> np.ndarray:

@@ -231,9 +231,9 @@ class AcousticScene:
             return self._fields[key]
         cell = self._cell(source_xy)
         dist, pred = dijkstra(self._grid_graph(), directed=False, indices=cell, return_predecessors=True)
-        fld = _SourceField(dist, pred, cell)
+        fld = _SourceField(dist.astype(np.float32), pred.astype(np.int32), cell)
         self._fields[key] = fld
-        if len(self._fields) > 64:
+        if len(self._fields) > 8:  # one per episode in flight in this scene
             self._fields.popitem(last=False)
         return fld
 
@@ -331,7 +331,7 @@ class AcousticScene:
             noise = signal.sosfilt(sos, rng.standard_normal((2, n + 512)), axis=1)[:, 512:]
             noise /= np.sqrt(np.mean(noise**2, axis=1, keepdims=True))
             tail += noise * np.exp(-6.908 * t / t60_b)[None, :]
-        tail /= np.sqrt(np.sum(tail**2, axis=1, keepdims=True))
+        tail = (tail / np.sqrt(np.sum(tail**2, axis=1, keepdims=True))).astype(np.float32)
         self._tails[enc.key] = tail
         return tail
 
@@ -513,19 +513,33 @@ class BRIRModel:
         self.acoustics = AcousticScene(scene, config)
         self.config = self.acoustics.config
         self._cache: OrderedDict[tuple, BRIR] = OrderedDict()
+        # Arrivals do not depend on the listener's heading: an agent turning in place reuses them.
+        self._arrivals: OrderedDict[tuple, Arrivals] = OrderedDict()
         self.cache_size = cache_size
+
+    def arrivals(self, source_xy, listener_xy) -> Arrivals:
+        key = (float(source_xy[0]), float(source_xy[1]), float(listener_xy[0]), float(listener_xy[1]))
+        hit = self._arrivals.get(key)
+        if hit is not None:
+            self._arrivals.move_to_end(key)
+            return hit
+        arr = self.acoustics.arrivals(np.asarray(source_xy, float), np.asarray(listener_xy, float))
+        self._arrivals[key] = arr
+        if len(self._arrivals) > 256:  # a few poses: an agent turning in place
+            self._arrivals.popitem(last=False)
+        return arr
 
     def brir(self, source_xy, listener_xy, yaw: float) -> BRIR:
         """BRIR for a source at ``source_xy`` (at source height) heard by a listener at
         ``listener_xy`` facing ``yaw`` (REP-103, CCW from +x)."""
         key = (float(source_xy[0]), float(source_xy[1]), float(listener_xy[0]), float(listener_xy[1]), float(yaw))
-        hit = self._cache.get(key)
+        hit = self._cache.get(key) if self.cache_size else None
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
         cfg = self.config
         fs = cfg.sample_rate
-        arr = self.acoustics.arrivals(np.asarray(source_xy, float), np.asarray(listener_xy, float))
+        arr = self.arrivals(source_xy, listener_xy)
         c, s = np.cos(yaw), np.sin(yaw)
         d = arr.directions
         head_dirs = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
@@ -550,7 +564,8 @@ class BRIRModel:
             seg[:, :fade] *= np.linspace(0, 1, fade, endpoint=False)[None, :]
             data[:, onset : onset + seg.shape[1]] += seg
         out = BRIR(data.astype(np.float32), fs, arr)
-        self._cache[key] = out
-        if len(self._cache) > self.cache_size:
-            self._cache.popitem(last=False)
+        if self.cache_size:
+            self._cache[key] = out
+            if len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
         return out

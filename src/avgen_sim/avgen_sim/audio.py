@@ -29,19 +29,27 @@ from avgen_sim.world import SceneEntry
 ONSET_MODES = ("steady", "soundspaces")
 
 
-def render_steady(clip: np.ndarray, rir: np.ndarray, step: int, samples: int) -> np.ndarray:
-    """Step ``step`` of the looped ``clip`` (P,) heard through ``rir`` (2, L) -> (2, samples)."""
+def folded_spectrum(rir: np.ndarray, samples: int) -> np.ndarray:
+    """rfft of the RIR folded onto one period of ``samples``: with it, the steady state of a
+    periodic source is one multiplication and one inverse FFT."""
+    folded = np.zeros((rir.shape[0], samples))
+    for k in range(0, rir.shape[1], samples):
+        seg = rir[:, k : k + samples]
+        folded[:, : seg.shape[1]] += seg
+    return np.fft.rfft(folded, axis=1)
+
+
+def render_steady(clip: np.ndarray, rir: np.ndarray, step: int, samples: int,
+                  spectra: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Step ``step`` of the looped ``clip`` (P,) heard through ``rir`` (2, L) -> (2, samples).
+    ``spectra`` = (rfft of the clip, :func:`folded_spectrum` of the RIR), when already known."""
     clip = np.asarray(clip, dtype=np.float64)
     period = len(clip)
     if period == samples:
         # Periodic input: the steady-state output is the circular convolution with the RIR
         # folded onto one period.
-        folded = np.zeros((rir.shape[0], samples))
-        for k in range(0, rir.shape[1], samples):
-            seg = rir[:, k : k + samples]
-            folded[:, : seg.shape[1]] += seg
-        out = np.fft.irfft(np.fft.rfft(clip)[None, :] * np.fft.rfft(folded, axis=1), n=samples, axis=1)
-        return out.astype(np.float32)
+        clip_f, rir_f = spectra if spectra is not None else (np.fft.rfft(clip), folded_spectrum(rir, samples))
+        return np.fft.irfft(clip_f[None, :] * rir_f, n=samples, axis=1).astype(np.float32)
     start = step * samples - (rir.shape[1] - 1)
     idx = np.mod(np.arange(start, (step + 1) * samples), period)
     return signal.fftconvolve(clip[idx][None, :], rir, mode="valid", axes=1)[:, :samples].astype(np.float32)
@@ -68,6 +76,7 @@ class _Episode:
     source: np.ndarray  # (2,) goal position
     clip: np.ndarray
     clip_key: str
+    clip_spectrum: np.ndarray | None = None
 
 
 class AudioRenderer:
@@ -93,6 +102,9 @@ class AudioRenderer:
         self.sample_rate = self.config.sample_rate
         self.samples_per_step = int(round(seconds_per_step * self.sample_rate))
         self._models: dict[str, BRIRModel] = {}
+        # One LRU over all scenes (memory is bounded whatever the number of scenes): BRIR and its
+        # folded spectrum, 128 KB + 128 KB each at 16 kHz.
+        self._brirs: OrderedDict[tuple, tuple[BRIR, np.ndarray | None]] = OrderedDict()
         self._brir_cache = brir_cache
         self._episodes: dict[int, _Episode] = {}
         self._audio: OrderedDict[tuple, np.ndarray] = OrderedDict()
@@ -102,11 +114,31 @@ class AudioRenderer:
     def model(self, entry: SceneEntry) -> BRIRModel:
         sid = entry.scene.scene_id
         if sid not in self._models:
-            self._models[sid] = BRIRModel(entry.scene, self.config, cache_size=self._brir_cache)
+            self._models[sid] = BRIRModel(entry.scene, self.config, cache_size=0)  # cached here, globally
         return self._models[sid]
 
+    def _entry(self, entry: SceneEntry, source_xy, listener_xy, yaw: float) -> list:
+        key = (entry.scene.scene_id, float(source_xy[0]), float(source_xy[1]), float(listener_xy[0]),
+               float(listener_xy[1]), float(yaw))
+        hit = self._brirs.get(key)
+        if hit is not None:
+            self._brirs.move_to_end(key)
+            return hit
+        item = [self.model(entry).brir(source_xy, listener_xy, yaw), None]
+        self._brirs[key] = item
+        if len(self._brirs) > self._brir_cache:
+            self._brirs.popitem(last=False)
+        return item
+
     def brir(self, entry: SceneEntry, source_xy, listener_xy, yaw: float) -> BRIR:
-        return self.model(entry).brir(source_xy, listener_xy, yaw)
+        return self._entry(entry, source_xy, listener_xy, yaw)[0]
+
+    def folded(self, entry: SceneEntry, source_xy, listener_xy, yaw: float) -> np.ndarray:
+        """Folded spectrum of the BRIR (complex64), cached with it."""
+        item = self._entry(entry, source_xy, listener_xy, yaw)
+        if item[1] is None:
+            item[1] = folded_spectrum(item[0].data, self.samples_per_step).astype(np.complex64)
+        return item[1]
 
     def begin_episode(
         self, env_index: int, resolved, clip: np.ndarray | None = None, clip_key: str | None = None
@@ -124,8 +156,8 @@ class AudioRenderer:
 
     def set_clip(self, env_index: int, clip: np.ndarray, clip_key: str) -> None:
         """Replace the source sound of a running episode (sound augmentation)."""
-        self._episodes[env_index].clip = np.asarray(clip, dtype=np.float32)
-        self._episodes[env_index].clip_key = clip_key
+        ep = self._episodes[env_index]
+        ep.clip, ep.clip_key, ep.clip_spectrum = np.asarray(clip, dtype=np.float32), clip_key, None
 
     def _key(self, env_index: int, listener_xy, yaw: float, step: int) -> tuple:
         ep = self._episodes[env_index]
@@ -152,8 +184,14 @@ class AudioRenderer:
         if cached is not None:
             self._audio.move_to_end(key)
             return cached
-        rir = self.brir(ep.entry, ep.source, listener_xy, yaw).data
-        audio = render(ep.clip, rir, k, self.samples_per_step, self.onset_mode)
+        if self.onset_mode == "steady" and len(ep.clip) == self.samples_per_step:
+            if ep.clip_spectrum is None:
+                ep.clip_spectrum = np.fft.rfft(ep.clip.astype(np.float64))
+            audio = render_steady(ep.clip, None, k, self.samples_per_step,
+                                  (ep.clip_spectrum, self.folded(ep.entry, ep.source, listener_xy, yaw)))
+        else:
+            audio = render(ep.clip, self.brir(ep.entry, ep.source, listener_xy, yaw).data, k, self.samples_per_step,
+                           self.onset_mode)
         self._audio[key] = audio
         if len(self._audio) > self._audio_cache:
             self._audio.popitem(last=False)

@@ -270,32 +270,35 @@ class BatchedNavEnv:
         return obs
 
     # -- stepping -----------------------------------------------------------------------------
-    def step(self, actions: np.ndarray):
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None):
         """Apply one action per env. Returns obs, reward, terminated, truncated, infos; ``infos``
-        holds per-env ``metrics`` (and ``episode``) for the envs whose episode ended this step."""
+        holds per-env ``metrics`` (and ``episode``) for the envs whose episode ended this step.
+        ``active`` (bool per env) steps only those envs; the others keep their state and get no
+        reward (a waypoint wrapper whose planners finish at different times)."""
         actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
-        if ((actions < STOP) | (actions > TURN_RIGHT)).any():
+        act = np.ones(self.num_envs, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        if ((actions[act] < STOP) | (actions[act] > TURN_RIGHT)).any():
             raise ValueError(f"actions must be in 0..3, got {actions.tolist()}")
         cfg = self.config.reward
         forward = self._neighbors[self.node, self.heading]
-        moving = actions == MOVE_FORWARD
+        moving = act & (actions == MOVE_FORWARD)
         moved = moving & (forward >= 0)
         self.collisions += moving & (forward < 0)
         self.node = np.where(moved, forward, self.node)
-        self.heading = (self.heading + np.where(actions == TURN_LEFT, 1, np.where(actions == TURN_RIGHT, -1, 0))) % 4
+        turn = np.where(actions == TURN_LEFT, 1, np.where(actions == TURN_RIGHT, -1, 0))
+        self.heading = (self.heading + np.where(act, turn, 0)) % 4
         offsets = self._offset_arr[self.scene]
         grid = self._grid_arr[self.scene]
         self.path_length += moved * grid
-        self.steps += 1
+        self.steps += act
         previous = self.distance
         self.distance = self._hops[np.arange(self.num_envs), self.node - offsets] * grid
-        stop = actions == STOP
+        stop = act & (actions == STOP)
         success = stop & (self.node == self.goal)
-        reward = (
-            cfg.slack_reward + cfg.distance_reward_scale * (previous - self.distance) + cfg.success_reward * success
-        )
+        reward = cfg.slack_reward + cfg.distance_reward_scale * (previous - self.distance) + cfg.success_reward * success
+        reward = np.where(act, reward, 0.0)
         terminated = stop
-        truncated = ~stop & (self.steps >= self.max_steps)
+        truncated = act & ~stop & (self.steps >= self.max_steps)
         for env in np.nonzero(moved)[0].tolist():
             self.trajectories[env].append(int(self.node[env] - offsets[env]))
         infos: dict[str, Any] = {"success": success.copy()}

@@ -163,8 +163,10 @@ def sample_episode(
     episode_id: str,
     max_tries: int = 200,
     max_steps: int = MAX_STEPS,
+    max_geodesic: float = 0.0,
 ) -> Episode:
-    """A random episode of a scene that passes the filters (geodesic > 4 m, ratio > 1.1)."""
+    """A random episode of a scene that passes the filters (geodesic > 4 m, ratio > 1.1; and
+    geodesic <= ``max_geodesic`` when that is set, a training curriculum)."""
     graph = entry.graph
     n = graph.num_nodes
     for _ in range(max_tries):
@@ -173,6 +175,8 @@ def sample_episode(
         dist = hops * graph.grid_size
         eucl = np.hypot(*(graph.positions - graph.positions[goal]).T)
         ok = (hops >= 0) & (dist > MIN_GEODESIC) & (dist > MIN_RATIO * np.maximum(eucl, 1e-9))
+        if max_geodesic > 0:
+            ok &= dist <= max_geodesic
         candidates = np.nonzero(ok)[0]
         if len(candidates) == 0:
             continue
@@ -196,6 +200,7 @@ class EpisodeSampler:
         sound_ids: Sequence[str],
         seed: int = 0,
         max_steps: int = MAX_STEPS,
+        max_geodesic: float = 0.0,
     ) -> None:
         if not scene_list:
             raise EpisodeError("the episode sampler needs at least one scene")
@@ -204,6 +209,7 @@ class EpisodeSampler:
         self.library, self.scenes, self.sounds = library, list(scene_list), list(sound_ids)
         self.rng = np.random.default_rng(seed)
         self.max_steps = max_steps
+        self.max_geodesic = max_geodesic
         self.count = 0
 
     def reseed(self, seed: int) -> None:
@@ -214,7 +220,8 @@ class EpisodeSampler:
         scene = self.scenes[int(self.rng.integers(len(self.scenes)))]
         self.count += 1
         return sample_episode(
-            self.library.get(scene), self.rng, self.sounds, f"train/{self.count:07d}", max_steps=self.max_steps
+            self.library.get(scene), self.rng, self.sounds, f"train/{self.count:07d}", max_steps=self.max_steps,
+            max_geodesic=self.max_geodesic,
         )
 
     def __iter__(self) -> Iterator[Episode]:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+import scipy.fft
+from numpy.lib.stride_tricks import sliding_window_view
 
 N_FFT = 512
 HOP = 160
@@ -33,20 +35,19 @@ def stft_magnitude(audio: np.ndarray) -> np.ndarray:
     """|STFT| of (..., samples) -> (..., 257, frames), centred frames with zero padding."""
     audio = np.asarray(audio, dtype=np.float64)
     pad = N_FFT // 2
-    padded = np.pad(audio, [(0, 0)] * (audio.ndim - 1) + [(pad, pad)])
-    frames = 1 + (padded.shape[-1] - N_FFT) // HOP
-    idx = np.arange(N_FFT)[None, :] + HOP * np.arange(frames)[:, None]
-    windowed = padded[..., idx] * _window()
-    return np.abs(np.fft.rfft(windowed, axis=-1)).swapaxes(-1, -2)
+    padded = np.zeros(audio.shape[:-1] + (audio.shape[-1] + 2 * pad,))
+    padded[..., pad:-pad] = audio
+    frames = sliding_window_view(padded, N_FFT, axis=-1)[..., ::HOP, :]  # a view: no copy
+    return np.abs(scipy.fft.rfft(frames * _window(), axis=-1)).swapaxes(-1, -2)
 
 
 def block_mean(x: np.ndarray, block: int = POOL) -> np.ndarray:
     """Mean over block x block tiles of the last two axes, zero padding partial tiles."""
     *lead, h, w = x.shape
-    ph, pw = -h % block, -w % block
-    x = np.pad(x, [(0, 0)] * len(lead) + [(0, ph), (0, pw)])
-    H, W = x.shape[-2] // block, x.shape[-1] // block
-    return x.reshape(*lead, H, block, W, block).mean(axis=(-3, -1))
+    H, W = -(-h // block), -(-w // block)
+    padded = np.zeros((*lead, H * block, W * block), dtype=x.dtype)
+    padded[..., :h, :w] = x
+    return padded.reshape(*lead, H, block, W, block).sum(axis=(-3, -1)) / (block * block)
 
 
 def spectrogram(audio: np.ndarray) -> np.ndarray:

@@ -86,39 +86,37 @@ class SphericalHead:
         """Digital P(z) (bilinear transform of 1 / (1 + s / 2w0))."""
         return _head_lowpass(self.speed_of_sound / self.radius, sample_rate)
 
-    def render(
-        self,
-        times: np.ndarray,
-        amplitudes: np.ndarray,
-        directions: np.ndarray,
-        length: int,
-        sample_rate: int,
-        lowpass_weights: np.ndarray | None = None,
-        diffraction_lp: tuple[np.ndarray, np.ndarray] | None = None,
-    ) -> np.ndarray:
+    def render(self, times: np.ndarray, amplitudes: np.ndarray, directions: np.ndarray, length: int,
+               sample_rate: int, lowpass_weights: np.ndarray | None = None,
+               diffraction_lp: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """(2, length) impulse response of arrivals (times [s], amplitudes, head-frame directions).
 
         ``lowpass_weights`` w in [0, 1] blend each arrival with a low-passed copy (diffraction
-        loses high frequencies): response = (1 - w) x + w LP(x), again linear, again trains."""
+        loses high frequencies): response = (1 - w) x + w LP(x), again linear, again trains.
+        Both ears and all trains are scattered and filtered in one pass each."""
         b, a = self.lowpass(sample_rate)
-        out = np.zeros((2, length))
         w = np.zeros(len(times)) if lowpass_weights is None else lowpass_weights
-        for ear, theta in enumerate(ear_angles(directions)):
-            t = (times + self.ear_delay(theta)) * sample_rate
-            start, kernels = fractional_kernels(t)
-            alpha = self.shadow_alpha(theta)
-            trains = np.zeros((4, length))
-            scatter(trains[0], start, kernels, amplitudes * (1 - w))  # A: goes through P
-            scatter(trains[1], start, kernels, amplitudes * (1 - w) * alpha)  # B: through 1 - P
-            if diffraction_lp is not None and np.any(w > 0):
-                scatter(trains[2], start, kernels, amplitudes * w)
-                scatter(trains[3], start, kernels, amplitudes * w * alpha)
-            y = signal.lfilter(b, a, trains[0] - trains[1]) + trains[1]
-            if diffraction_lp is not None and np.any(w > 0):
-                low = signal.lfilter(b, a, trains[2] - trains[3]) + trains[3]
-                y += signal.lfilter(*diffraction_lp, low)
-            out[ear] = y
-        return out
+        theta = np.stack(ear_angles(directions))  # (2 ears, M)
+        start, kernels = fractional_kernels(((times[None, :] + self.ear_delay(theta)) * sample_rate).ravel())
+        alpha = self.shadow_alpha(theta).ravel()
+        amp = np.tile(amplitudes, 2)
+        ww = np.tile(w, 2)
+        ear = np.repeat([0, 1], len(times))
+        diffracted = diffraction_lp is not None and bool(np.any(w > 0))
+        weights = [amp * (1 - ww), amp * (1 - ww) * alpha]  # A goes through P, B through 1 - P
+        if diffracted:
+            weights += [amp * ww, amp * ww * alpha]
+        trains = np.zeros((len(weights), 2, length))
+        idx = start[:, None] + np.arange(kernels.shape[1])[None, :]
+        ok = (idx >= 0) & (idx < length)
+        ears = np.broadcast_to(ear[:, None], idx.shape)[ok]
+        for k, weight in enumerate(weights):
+            np.add.at(trains[k], (ears, idx[ok]), (kernels * weight[:, None])[ok])
+        y = signal.lfilter(b, a, trains[0] - trains[1], axis=-1) + trains[1]
+        if diffracted:
+            low = signal.lfilter(b, a, trains[2] - trains[3], axis=-1) + trains[3]
+            y += signal.lfilter(*diffraction_lp, low, axis=-1)
+        return y
 
 
 class SofaHRTF:

@@ -1,0 +1,120 @@
+"""Driving episodes through a running node graph: reset, wait for the end, collect the result.
+
+An rclpy client of sim_node's ResetEpisode service and EpisodeStatus topic; the supervisor is
+polled while waiting, so a node that dies is restarted during the episode.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Path
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from avgen_msgs.msg import EpisodeStatus
+from avgen_msgs.srv import ResetEpisode
+from avgen_sim.ros import qos
+
+RUNNING, SUCCEEDED, FAILED = 0, 1, 2
+
+
+@dataclass
+class EpisodeResult:
+    episode_id: str
+    success: float
+    spl: float
+    sna: float
+    soft_spl: float
+    distance_to_goal: float
+    num_actions: int
+    collisions: int
+    reason: str
+    wall_s: float
+    trajectory_odom: list = field(default_factory=list)
+
+    def row(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "trajectory_odom"}
+
+
+class EpisodeClient:
+    def __init__(self, name: str = "avgen_stack") -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.reset_client = self.node.create_client(ResetEpisode, "/avgen/reset_episode")
+        self.status: EpisodeStatus | None = None
+        self.path: Path | None = None
+        self.node.create_subscription(EpisodeStatus, "/avgen/episode", self._on_status, qos.COMMAND)
+        self.node.create_subscription(Path, "/avgen/trajectory", self._on_path, qos.COMMAND)
+
+    def _on_status(self, msg: EpisodeStatus) -> None:
+        self.status = msg
+
+    def _on_path(self, msg: Path) -> None:
+        self.path = msg
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float, tick: Callable[[], None] | None = None) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+            if tick is not None:
+                tick()
+        return condition()
+
+    def wait_for_graph(self, publishers: list[str], timeout: float, tick=None) -> list[str]:
+        """Wait until the reset service answers and every topic has a publisher; returns what
+        is still missing (empty when the graph is up)."""
+        def missing() -> list[str]:
+            out = [t for t in publishers if self.node.count_publishers(t) < 1]
+            if not self.reset_client.service_is_ready():
+                out.append("service /avgen/reset_episode")
+            return out
+
+        self.spin_until(lambda: not missing(), timeout, tick)
+        return missing()
+
+    def run_episode(self, split: str, index: int, timeout: float, tick=None) -> EpisodeResult:
+        request = ResetEpisode.Request(mode=ResetEpisode.Request.MODE_BENCHMARK, split=split, index=index)
+        start = time.monotonic()
+        future = self.reset_client.call_async(request)
+        if not self.spin_until(future.done, 30.0, tick) or not future.result().success:
+            why = future.result().message if future.done() else "no answer from /avgen/reset_episode"
+            return EpisodeResult(f"{split}/{index:04d}", 0.0, 0.0, 0.0, 0.0, float("nan"), 0, 0, f"reset failed: {why}",
+                                 time.monotonic() - start)
+        episode_id = future.result().episode_id
+
+        def finished() -> bool:
+            s = self.status
+            return s is not None and s.episode_id == episode_id and s.state != RUNNING
+
+        done = self.spin_until(finished, timeout, tick)
+        s = self.status
+        wall = time.monotonic() - start
+        path = [(p.pose.position.x, p.pose.position.y) for p in self.path.poses] if self.path is not None else []
+        if not done:
+            return EpisodeResult(episode_id, 0.0, 0.0, 0.0, 0.0, float(s.distance_to_goal) if s else float("nan"),
+                                 int(s.step) if s else 0, int(s.collisions) if s else 0,
+                                 f"timeout after {timeout:.0f} s", wall, path)
+        return EpisodeResult(episode_id, float(s.success), float(s.spl), float(s.sna), float(s.soft_spl),
+                             float(s.distance_to_goal), int(s.step), int(s.collisions), s.reason, wall, path)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def odom_to_map(points: list, start: tuple[float, float], heading_yaw: float) -> np.ndarray:
+    """Trajectory points from the episode's odom frame back to the scene's map frame."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    c, s = np.cos(heading_yaw), np.sin(heading_yaw)
+    return np.column_stack([start[0] + c * p[:, 0] - s * p[:, 1], start[1] + s * p[:, 0] + c * p[:, 1]])

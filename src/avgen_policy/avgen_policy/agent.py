@@ -1,0 +1,47 @@
+"""A policy acting: tensors in, actions out, the GRU state carried and reset per episode.
+
+One class for training rollouts (sampling), evaluation (deterministic for AV-WaN / AV-GeN,
+sampling for AV-NAV, as SoundSpaces evaluates) and the policy node.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch.distributions import Categorical
+
+from avgen_policy.networks import RecurrentPolicy
+
+
+def to_tensors(obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in obs.items() if k != "alt_spectrogram"}
+
+
+class Agent:
+    def __init__(self, policy: RecurrentPolicy, num_envs: int, deterministic: bool = False, seed: int = 0) -> None:
+        self.policy = policy
+        self.deterministic = deterministic
+        self.generator = torch.Generator().manual_seed(seed)
+        self.reset(num_envs)
+
+    def reset(self, num_envs: int) -> None:
+        self.state = self.policy.initial_state(num_envs)
+        self.masks = torch.zeros(num_envs)  # the first step of every env starts an episode
+
+    def episode_ended(self, done: np.ndarray) -> None:
+        """Mark envs whose episode ended: their state is cleared at the next step."""
+        self.masks = torch.from_numpy(1.0 - np.asarray(done, dtype=np.float32))
+
+    @torch.no_grad()
+    def act(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Actions, their log-probabilities and the values for a batch of observations."""
+        logits, values, self.state, _ = self.policy(to_tensors(obs), self.state, self.masks)
+        self.masks = torch.ones_like(self.masks)
+        dist = Categorical(logits=logits)
+        if self.deterministic:
+            actions = logits.argmax(dim=-1)
+        else:
+            u = torch.rand(logits.shape[0], generator=self.generator)
+            cdf = dist.probs.cumsum(dim=-1)
+            actions = (u[:, None] > cdf).sum(dim=-1).clamp_max(logits.shape[-1] - 1)
+        return actions.numpy(), dist.log_prob(actions).numpy(), values.numpy()

@@ -1,0 +1,77 @@
+"""Source-sound augmentation (thesis 3.5): new sources made from the training sounds only.
+
+Per episode the goal's sound is a mix-up of two training sounds, each reversed with
+probability ``p``, mixed with ``lambda ~ Beta(alpha, alpha)`` and loudness-normalised again;
+per step the *alternative* sound for AFSO is drawn by the same pipeline. ``mixup`` / ``reverse``
+switch the two halves (both off: the plain training sound, as AV-WaN).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from avgen_sim.sounds import SoundBank, normalise
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    mixup: bool = True
+    reverse: bool = True
+    alpha: float = 1.0  # Beta(alpha, alpha) mix-up weight
+    reverse_prob: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not self.alpha > 0:
+            raise ValueError(f"alpha must be positive, got {self.alpha}")
+        if not 0.0 <= self.reverse_prob <= 1.0:
+            raise ValueError(f"reverse_prob must be in [0, 1], got {self.reverse_prob}")
+
+
+@dataclass(frozen=True)
+class AugmentedSound:
+    clip: np.ndarray
+    key: str  # identifies the clip (caches, logs): ids, reversals, lambda
+    parts: tuple[str, ...]  # the sound ids it is made of
+
+
+class SoundAugmenter:
+    """Draws augmented sounds from ``pool`` (training sound ids) only."""
+
+    def __init__(self, bank: SoundBank, pool: Sequence[str], config: AugmentConfig, seed: int = 0) -> None:
+        if len(pool) < 2 and config.mixup:
+            raise ValueError("mix-up needs at least two training sounds")
+        self.bank, self.pool, self.config = bank, list(pool), config
+        self.rng = np.random.default_rng(seed)
+
+    def _one(self) -> tuple[np.ndarray, str, str]:
+        sid = str(self.pool[int(self.rng.integers(len(self.pool)))])
+        clip = self.bank.clip(sid)
+        if self.config.reverse and self.rng.random() < self.config.reverse_prob:
+            return clip[::-1].copy(), f"{sid}~r", sid
+        return clip, sid, sid
+
+    def draw(self, base: str | None = None) -> AugmentedSound:
+        """A new source sound; ``base`` (the episode's sampled sound) is the first ingredient
+        when given, so episodes keep their sampled sound's identity in logs."""
+        cfg = self.config
+        if base is not None:
+            clip_a = self.bank.clip(base)
+            key_a, id_a = base, base
+            if cfg.reverse and self.rng.random() < cfg.reverse_prob:
+                clip_a, key_a = clip_a[::-1].copy(), f"{base}~r"
+        else:
+            clip_a, key_a, id_a = self._one()
+        if not cfg.mixup:
+            return AugmentedSound(clip_a, key_a, (id_a,))
+        clip_b, key_b, id_b = self._one()
+        lam = float(self.rng.beta(cfg.alpha, cfg.alpha))
+        n = min(len(clip_a), len(clip_b))
+        mixed = lam * clip_a[:n].astype(np.float64) + (1 - lam) * clip_b[:n].astype(np.float64)
+        try:
+            clip = normalise(mixed)
+        except Exception:  # two sounds that cancel exactly: keep the first
+            clip = clip_a
+        return AugmentedSound(clip, f"mix({key_a},{key_b},{lam:.4f})", (id_a, id_b))

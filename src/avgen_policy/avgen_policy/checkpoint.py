@@ -1,0 +1,134 @@
+"""Checkpoints are data, never code: written atomically, read with ``torch.load(weights_only=True)``.
+
+A checkpoint holds the model state, the optimiser state, every RNG state, the config (plain
+dict), the git revision and the progress of the run; a shipped model keeps only what acting
+needs. Loading checks the format and the agent type and says what is wrong.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import random
+import subprocess
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from avgen_policy.config import AgentConfig
+from avgen_sim.config import ConfigError, from_dict, to_dict
+from avgen_sim.errors import AvgenError
+
+FORMAT = "avgen-checkpoint"
+VERSION = 1
+MODEL_DIR = Path(__file__).resolve().parent / "models"
+SPECIAL = ("random", "oracle")
+
+
+class CheckpointError(AvgenError):
+    """A checkpoint is missing, corrupt, or of another agent."""
+
+
+def git_revision() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=5, cwd=Path(__file__).resolve().parent).stdout.strip()
+        return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def rng_state() -> dict:
+    """Every global RNG, as plain data (weights_only checkpoints hold no NumPy objects)."""
+    name, key, pos, has_gauss, gauss = np.random.get_state(legacy=True)
+    return {"python": random.getstate(), "torch": torch.get_rng_state(),
+            "numpy": {"name": name, "key": torch.from_numpy(key.astype(np.int64)), "pos": int(pos),
+                      "has_gauss": int(has_gauss), "gauss": float(gauss)}}
+
+
+def set_rng_state(state: dict) -> None:
+    random.setstate(_tuplify(state["python"]))
+    n = state["numpy"]
+    np.random.set_state((n["name"], n["key"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
+    torch.set_rng_state(state["torch"])
+
+
+def _tuplify(x):
+    return tuple(_tuplify(v) for v in x) if isinstance(x, (list, tuple)) else x
+
+
+def save(path: str | Path, payload: dict) -> Path:
+    """Write atomically: a killed run leaves the previous checkpoint intact."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"format": FORMAT, "version": VERSION, **payload}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def resolve_model(spec: str) -> Path:
+    """A checkpoint path, or the name of a shipped model (``av_nav``, ``av_wan``, ``av_gen``)."""
+    path = Path(spec)
+    if path.suffix == ".pt" or path.exists() or "/" in spec:
+        return path
+    shipped = MODEL_DIR / f"{spec}.pt"
+    if shipped.exists():
+        return shipped
+    names = sorted(p.stem for p in MODEL_DIR.glob("*.pt"))
+    raise CheckpointError(f"unknown model '{spec}': not a file, and the shipped models are "
+                          f"{', '.join(names) or '(none yet)'} (or use random / oracle)")
+
+
+def load(spec: str | Path, expect_agent: str | None = None) -> tuple[dict, AgentConfig]:
+    path = resolve_model(str(spec))
+    if not path.exists():
+        raise CheckpointError(f"{path}: checkpoint not found")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(f"{path}: not a readable checkpoint ({first[:200]})") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not an {FORMAT} file")
+    if data.get("version") != VERSION:
+        raise CheckpointError(f"{path}: checkpoint version {data.get('version')!r} is not supported (this build reads "
+                              f"{VERSION})")
+    try:
+        config = from_dict(AgentConfig, data["config"])
+    except (ConfigError, KeyError) as exc:
+        raise CheckpointError(f"{path}: its config is invalid ({exc})") from None
+    if expect_agent is not None and config.agent != expect_agent:
+        raise CheckpointError(f"{path}: a {config.agent} checkpoint, but a {expect_agent} one is needed")
+    return data, config
+
+
+def load_policy(spec: str | Path, expect_agent: str | None = None):
+    """(policy in eval mode, config, checkpoint dict) - the model state checked against the
+    architecture the config describes."""
+    from avgen_policy.builders import build_policy
+
+    data, config = load(spec, expect_agent)
+    policy = build_policy(config)
+    state = {k: v.float() for k, v in data["model"].items()}
+    missing, unexpected = policy.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise CheckpointError(f"{resolve_model(str(spec))}: weights do not match a {config.agent} of this config "
+                              f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
+    policy.eval()
+    return policy, config, data
+
+
+def model_payload(policy: torch.nn.Module, config: AgentConfig) -> dict:
+    return {"agent": config.agent, "config": to_dict(config), "model": policy.state_dict()}

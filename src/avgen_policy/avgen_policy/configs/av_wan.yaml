@@ -1,0 +1,24 @@
+description: >
+  AV-WaN (Chen et al. 2021): audio CNN + geometric-map CNN + acoustic-map CNN + GRU, 81 waypoints
+  masked by navigability, a shortest-path planner for the low-level actions. No AFSO, no
+  augmentation.
+agent: av_wan
+base:
+  env: {distance_reward_scale: 0.25, success_reward: 10.0, slack_reward: -0.01, max_steps: 500}
+  ppo: {clip: 0.1, lr: 2.5e-4, epochs: 4, minibatches: 1, value_coef: 0.5, entropy_coef: 0.02,
+        max_grad_norm: 0.5, gamma: 0.99, gae_lambda: 0.95, adam_eps: 1.0e-5}
+presets:
+  paper:  # thesis 4.4 / ss_baselines: 5 envs x 150 steps, 10,000 updates (7.5 M decisions)
+    env: {num_scenes: 59, map_crop: 200, map_pool: 1}
+    model: {hidden: 512, map_size: 200}
+    ppo: {num_envs: 5, num_steps: 150, updates: 10000}
+    train: {val_every: 100, val_episodes: 500, checkpoint_every: 50}
+  cpu:
+    # The 2-core development machine, run with --nproc 2: 400 updates x 2 x 256 = 205k decisions in about 45
+    # minutes, 3 % of the paper's 7.5 M. To learn anything in that budget: a small network, a 64 x 64 map (the
+    # 19.2 m crop max-pooled by 3), training episodes of at most 12 m, and a faster optimiser (lr 7e-4, clip 0.2,
+    # both still decayed linearly). Evaluation uses the fixed benchmark episodes, uncapped.
+    env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 12.0}
+    model: {hidden: 128, map_size: 64}
+    ppo: {num_envs: 8, num_steps: 32, updates: 400, lr: 7.0e-4, clip: 0.2}
+    train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, max_minutes: 45}

@@ -1,0 +1,181 @@
+"""Evaluating agents on fixed episodes: learned checkpoints, and the two reference agents every
+table needs (random actions; an oracle following the true shortest path).
+
+AV-WaN and AV-GeN act deterministically (argmax over the masked waypoints), AV-NAV samples, as
+SoundSpaces evaluates. Episodes run in parallel environments; an environment that finishes takes
+the next episode, so results do not depend on the number of environments.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from avgen_policy.agent import Agent
+from avgen_policy.builders import build_env, build_library
+from avgen_policy.checkpoint import load_policy
+from avgen_policy.config import AgentConfig
+from avgen_policy.stats import summarise
+from avgen_sim.env import BatchedNavEnv, EnvConfig
+from avgen_sim.episodes import Episode
+from avgen_sim.sounds import SoundBank
+from avgen_sim.world import SceneLibrary
+
+REFERENCE_AGENTS = ("random", "oracle")
+
+
+def _row(ep: Episode, metrics: dict, decisions: int) -> dict:
+    return {"episode_id": ep.episode_id, "scene_id": ep.scene_id, "sound_id": ep.sound_id, **metrics,
+            "decisions": int(decisions)}
+
+
+def _run_reference(kind: str, episodes: Sequence[Episode], library: SceneLibrary, num_envs: int, seed: int,
+                   progress: bool) -> tuple[list[dict], dict]:
+    env = BatchedNavEnv(library, episodes, min(num_envs, len(episodes)), EnvConfig(observations=()), autoreset=False)
+    rng = np.random.default_rng(seed)
+
+    def choose(_obs, _active):
+        return env.oracle_actions_now() if kind == "oracle" else rng.integers(0, 4, env.num_envs)
+
+    def step(actions, active):
+        _, _, term, trunc, info = env.step(actions, active)
+        return term | trunc, info
+
+    return _loop(env, episodes, choose, progress, lambda e, ep: env.reset_env(e, ep), step, kind)
+
+
+def _loop(env, episodes, choose: Callable, progress: bool, reset_one: Callable, step: Callable, label: str,
+          on_start: Callable | None = None):
+    """Run ``episodes`` on ``env``'s E parallel slots. ``choose(obs, active)`` gives actions,
+    ``step(actions, active)`` returns (..., info) with ``metrics`` of finished episodes."""
+    E = env.num_envs
+    queue = list(range(len(episodes)))
+    slot_episode = [-1] * E
+    decisions = np.zeros(E, dtype=np.int64)
+    rows: dict[int, dict] = {}
+    trajectories: dict[str, list[int]] = {}
+    active = np.zeros(E, dtype=bool)
+    for e in range(E):
+        if queue:
+            i = queue.pop(0)
+            reset_one(e, episodes[i])
+            slot_episode[e], active[e] = i, True
+            if on_start:
+                on_start(e)
+    obs = None
+    bar = tqdm(total=len(episodes), desc=f"evaluate {label}", disable=not progress, unit="ep", leave=False)
+    while active.any():
+        actions = choose(obs, active)
+        out = step(np.where(active, actions, 0), active)
+        info = out[-1]
+        obs = out[0] if len(out) == 3 and isinstance(out[0], dict) else None
+        decisions += active
+        finished = [e for e in range(E) if active[e] and e in info.get("metrics", {})]
+        for e in finished:
+            ep = episodes[slot_episode[e]]
+            rows[slot_episode[e]] = _row(ep, info["metrics"][e], decisions[e])
+            trajectories[ep.episode_id] = list(info["trajectory"][e])
+            decisions[e] = 0
+            bar.update(1)
+            if queue:
+                i = queue.pop(0)
+                reset_one(e, episodes[i])
+                slot_episode[e] = i
+                if on_start:
+                    on_start(e)
+            else:
+                active[e] = False
+    bar.close()
+    return [rows[i] for i in range(len(episodes))], trajectories
+
+
+def evaluate(spec: str, episodes: Sequence[Episode], num_envs: int = 8, library: SceneLibrary | None = None,
+             bank: SoundBank | None = None, seed: int = 0, progress: bool = True,
+             config: AgentConfig | None = None, policy=None) -> tuple[list[dict], dict, str]:
+    """Per-episode rows, trajectories (node ids per episode) and the agent kind of ``spec``:
+    a checkpoint file, a shipped model name, ``random`` or ``oracle``."""
+    if not episodes:
+        raise ValueError("no episodes to evaluate")
+    if spec in REFERENCE_AGENTS:
+        library = library or SceneLibrary()
+        rows, traj = _run_reference(spec, episodes, library, num_envs, seed, progress)
+        return rows, traj, spec
+    if policy is None:
+        policy, config, _ = load_policy(spec)
+    library = library or build_library(config)
+    n = min(num_envs, len(episodes))
+    env = build_env(config, library, list(episodes), n, seed=seed, training=False, bank=bank, autoreset=False)
+    agent = Agent(policy, n, deterministic=config.agent != "av_nav", seed=seed)
+    state = {"obs": None}
+
+    def reset_one(e: int, ep: Episode) -> None:
+        env.reset_one(e, ep)
+        state["obs"] = None
+
+    def started(e: int) -> None:
+        m = agent.masks.clone()
+        m[e] = 0.0
+        agent.masks = m
+
+    def choose(_obs, active):
+        if state["obs"] is None:
+            state["obs"] = env.observe()
+        actions, _, _ = agent.act(state["obs"])
+        return actions
+
+    def step(actions, active):
+        obs, _, done, info = env.step(actions, active)
+        state["obs"] = obs
+        return obs, done, info
+
+    rows, traj = _loop(env, list(episodes), choose, progress, reset_one, step, config.agent, started)
+    return rows, traj, config.agent
+
+
+def report(rows: list[dict], agent: str, split: str) -> dict:
+    return {"agent": agent, "split": split, **summarise(rows), "rows": rows}
+
+
+def markdown_table(results: list[dict]) -> str:
+    """One row per result: SR, SPL, SNA, distance to goal, each with its 95 % interval."""
+    lines = ["| agent | split | episodes | SR % | SPL % | SNA % | distance to goal m |",
+             "|---|---|---|---|---|---|---|"]
+    for r in results:
+        def cell(key: str, scale: float = 100.0, digits: int = 1) -> str:
+            m = r[key]
+            lo, hi = m["ci95"]
+            return f"{m['mean'] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
+
+        lines.append(f"| {r['agent']} | {r['split']} | {r['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} | "
+                     f"{cell('distance_to_goal', 1.0, 2)} |")
+    return "\n".join(lines)
+
+
+def draw_trajectories(episodes: Sequence[Episode], trajectories: dict, library: SceneLibrary, out_dir: Path,
+                      which: Sequence[str], agent: str) -> list[Path]:
+    """Top-down pictures (thesis figures 4.2-4.4): shortest path in green, the agent in blue."""
+    from avgen_sim.episodes import resolve
+    from avgen_sim.topdown import draw_scene
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    by_id = {e.episode_id: e for e in episodes}
+    paths = []
+    for eid in which:
+        ep = by_id[eid]
+        res = resolve(ep, library)
+        g = res.entry.graph
+        out = out_dir / f"{agent}-{eid.replace('/', '_')}.png"
+        draw_scene(res.entry.scene, g, out, start=(res.start_node, ep.start_heading), goal=res.goal_node,
+                   trajectory=trajectories.get(eid), shortest_path=g.shortest_path(res.start_node, res.goal_node),
+                   title=f"{agent}: {eid} ({ep.scene_id}, sound {ep.sound_id})")
+        paths.append(out)
+    return paths
+
+
+def with_sounds(episodes: Sequence[Episode], sound_ids: Sequence[str]) -> list[Episode]:
+    """The same episodes with the sounds of a folder instead, assigned round-robin."""
+    return [replace(e, sound_id=sound_ids[i % len(sound_ids)]) for i, e in enumerate(episodes)]

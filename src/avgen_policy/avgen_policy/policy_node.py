@@ -1,0 +1,164 @@
+"""policy_node: the trained agent on ROS 2.
+
+  ros2 run avgen_policy policy_node --ros-args -p checkpoint:=av_gen
+
+AV-WaN / AV-GeN checkpoints: answers each /avgen/decision_request (DecisionRequest) with a
+/avgen/waypoint (Waypoint) computed from the audio, odometry, occupancy grid and acoustic map of
+the request's stamp - it waits until all four of that stamp have arrived, so it never decides on
+stale data. A repeated request (the planner's retry) gets the same answer again; the GRU state
+advances once per decision and is reset when /avgen/episode announces a new episode.
+AV-NAV checkpoints: publishes /avgen/action (DiscreteAction) for every step (audio + depth).
+
+``checkpoint`` is a file or a shipped model name (``av_nav``, ``av_wan``, ``av_gen``); it is
+loaded with ``torch.load(weights_only=True)``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import torch
+from nav_msgs.msg import OccupancyGrid, Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
+from avgen_perception.occupancy import OccupancyMap
+from avgen_policy.runner import PolicyRunner
+from avgen_sim.ros import convert, qos
+from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
+
+KEEP_S = 5.0  # seconds of messages kept per stream
+
+
+class PolicyNode(Node):
+    def __init__(self) -> None:
+        super().__init__("policy_node")
+        self.warn = RateLimitedWarnings(self)
+        checkpoint = self.declare_parameter("checkpoint", "av_gen").value
+        seed = self.declare_parameter("seed", 0).value
+        self.frame_id = self.declare_parameter("frame_id", "odom").value
+        self.sample_rate = int(self.declare_parameter("sample_rate", 16000).value)
+        torch.set_num_threads(int(self.declare_parameter("threads", 1).value))
+        self.runner = PolicyRunner(checkpoint, seed)
+        self.streams: dict[str, dict[float, object]] = {"audio": {}, "odom": {}, "occupancy": {}, "acoustic": {},
+                                                        "depth": {}}
+        self.pending: DecisionRequest | None = None
+        self.answers: dict[int, Waypoint] = {}
+        self.actions: dict[float, DiscreteAction] = {}
+        self.create_subscription(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
+        self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
+        self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+        if self.runner.waypoints:
+            self.create_subscription(OccupancyGrid, "/avgen/occupancy", self.on_occupancy, qos.MAP)
+            self.create_subscription(AcousticGrid, "/avgen/acoustic_map", self.on_acoustic, qos.MAP)
+            self.create_subscription(DecisionRequest, "/avgen/decision_request", self.on_request, qos.COMMAND)
+            self.pub = self.create_publisher(Waypoint, "/avgen/waypoint", qos.COMMAND)
+        else:
+            self.create_subscription(Image, "/camera/depth/image_raw", self.on_depth, qos.SENSOR)
+            self.pub = self.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
+        self.get_logger().info(f"{self.runner.kind} policy from {checkpoint}")
+
+    # -- inputs -----------------------------------------------------------------------------------
+    def _keep(self, name: str, stamp, value) -> None:
+        t = convert.seconds(stamp)
+        stream = self.streams[name]
+        again = t in stream
+        stream[t] = value
+        for old in [k for k in stream if k < t - KEEP_S]:
+            del stream[old]
+        if self.runner.waypoints:
+            self._decide_waypoint()
+        elif name in ("audio", "depth"):
+            self._decide_action(t, again)
+
+    def on_episode(self, msg: EpisodeStatus) -> None:
+        if msg.episode_id != self.runner.episode:
+            self.runner.new_episode(msg.episode_id)
+            self.pending, self.answers, self.actions = None, {}, {}
+            for stream in self.streams.values():
+                stream.clear()
+
+    def on_audio(self, msg: BinauralAudio) -> None:
+        try:
+            self._keep("audio", msg.header.stamp, convert.msg_to_audio(msg, self.sample_rate))
+        except ValueError as exc:
+            self.warn(f"audio dropped: {exc}")
+
+    def on_odom(self, msg: Odometry) -> None:
+        try:
+            self._keep("odom", msg.header.stamp, convert.odom_to_pose(msg))
+        except ValueError as exc:
+            self.warn(f"odometry dropped: {exc}")
+
+    def on_depth(self, msg: Image) -> None:
+        try:
+            self._keep("depth", msg.header.stamp, convert.msg_to_depth(msg, self.runner.config.model.depth_shape))
+        except ValueError as exc:
+            self.warn(f"depth image dropped: {exc}")
+
+    def on_occupancy(self, msg: OccupancyGrid) -> None:
+        try:
+            grid = OccupancyMap.from_grid_values(convert.msg_to_occupancy(msg), msg.info.resolution,
+                                                 (msg.info.origin.position.x, msg.info.origin.position.y))
+        except ValueError as exc:
+            self.warn(f"occupancy grid dropped: {exc}")
+            return
+        self._keep("occupancy", msg.header.stamp, grid)
+
+    def on_acoustic(self, msg: AcousticGrid) -> None:
+        self._keep("acoustic", msg.header.stamp, (convert.msg_to_acoustic(msg), msg.info.resolution))
+
+    def on_request(self, msg: DecisionRequest) -> None:
+        answered = self.answers.get(msg.request_id)
+        if answered is not None:  # a retry: the answer was lost, not the decision to make
+            self.pub.publish(answered)
+            return
+        self.pending = msg
+        self._decide_waypoint()
+
+    # -- deciding ---------------------------------------------------------------------------------
+    def _decide_waypoint(self) -> None:
+        req = self.pending
+        if req is None:
+            return
+        t = convert.seconds(req.header.stamp)
+        s = self.streams
+        if not all(t in s[k] for k in ("audio", "odom", "occupancy", "acoustic")):
+            return  # not everything of that step has arrived yet
+        pose = s["odom"][t]
+        values, resolution = s["acoustic"][t]
+        obs = self.runner.observation(s["audio"][t], pose, s["occupancy"][t], values, resolution, req.navigable)
+        d = self.runner.decide(obs, pose)
+        msg = Waypoint(request_id=req.request_id, index=d.index, offset_forward=d.offset[0], offset_left=d.offset[1],
+                       spacing=float(self.runner.config.env.grid_size), stop=d.stop)
+        msg.header.stamp, msg.header.frame_id = req.header.stamp, self.frame_id
+        msg.target.x, msg.target.y = float(d.target[0]), float(d.target[1])
+        self.answers[req.request_id] = msg
+        self.pending = None
+        self.pub.publish(msg)
+
+    def _decide_action(self, t: float, again: bool) -> None:
+        s = self.streams
+        if t in self.actions:
+            if again:  # the sim published this step again: the action was lost
+                self.pub.publish(self.actions[t])
+            return
+        if t not in s["audio"] or t not in s["depth"]:
+            return
+        obs = self.runner.observation(s["audio"][t], None, depth=s["depth"][t])
+        d = self.runner.decide(obs, None)
+        msg = DiscreteAction(action=d.index)
+        msg.header.stamp, msg.header.frame_id = convert.stamp(t), "base_link"
+        self.actions = {t: msg}
+        self.pub.publish(msg)
+
+
+def main(argv: list[str] | None = None) -> int:
+    if cli_help(argv, __doc__):
+        return 0
+    return run(PolicyNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

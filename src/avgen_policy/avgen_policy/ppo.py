@@ -1,0 +1,228 @@
+"""Recurrent PPO (Schulman et al. 2017) as ss_baselines trains AV-NAV / AV-WaN, plus AFSO.
+
+- :class:`Rollout`: T steps of E environments, the GRU state at the start, episode masks.
+- :func:`gae`: generalised advantage estimation (gamma, lambda), cut at episode ends.
+- :func:`ppo_losses`: clipped surrogate, clipped value loss, entropy - the pieces, testable.
+- :class:`PPO`: the update (epochs x minibatches of whole env sequences, normalised advantages,
+  gradient clipping, linear decay of learning rate and clip), with the AFSO loss added for
+  AV-GeN, and data-parallel training through ``torch.nn.parallel.DistributedDataParallel``
+  (gloo on CPU, NCCL on GPUs) when ``torch.distributed`` is initialised.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+from torch.distributions import Categorical
+
+from avgen_policy.afso import AFSOConfig, info_nce, sample_indices
+from avgen_policy.networks import RecurrentPolicy, prepare_spectrogram
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    num_envs: int = 5
+    num_steps: int = 150
+    epochs: int = 4
+    minibatches: int = 1
+    lr: float = 2.5e-4
+    clip: float = 0.1
+    value_coef: float = 0.5
+    entropy_coef: float = 0.02  # AV-NAV: 0.20
+    max_grad_norm: float = 0.5
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    adam_eps: float = 1e-5
+    updates: int = 10000
+    linear_decay: bool = True
+    clipped_value_loss: bool = True
+    normalize_advantages: bool = True
+
+    def __post_init__(self) -> None:
+        if self.num_envs % self.minibatches:
+            raise ValueError(f"num_envs ({self.num_envs}) must be divisible by minibatches ({self.minibatches})")
+
+
+class Rollout:
+    """Storage of one rollout: obs (T + 1, E, ...), actions / log-probs / rewards / dones (T, E),
+    values (T + 1, E), masks (T + 1, E) = 0 where a new episode starts."""
+
+    def __init__(self, num_steps: int, num_envs: int, hidden: int) -> None:
+        self.T, self.E = num_steps, num_envs
+        self.obs: dict[str, np.ndarray] = {}
+        self.actions = np.zeros((num_steps, num_envs), dtype=np.int64)
+        self.log_probs = np.zeros((num_steps, num_envs), dtype=np.float32)
+        self.rewards = np.zeros((num_steps, num_envs), dtype=np.float32)
+        self.dones = np.zeros((num_steps, num_envs), dtype=np.float32)
+        self.values = np.zeros((num_steps + 1, num_envs), dtype=np.float32)
+        self.masks = np.ones((num_steps + 1, num_envs), dtype=np.float32)
+        self.state0 = torch.zeros(1, num_envs, hidden)
+        self.t = 0
+
+    def start(self, obs: dict[str, np.ndarray], state: torch.Tensor, masks: np.ndarray) -> None:
+        """Begin a rollout from the last observation / state of the previous one."""
+        if not self.obs:
+            self.obs = {k: np.zeros((self.T + 1, *v.shape), dtype=v.dtype) for k, v in obs.items()}
+        for k, v in obs.items():
+            self.obs[k][0] = v
+        self.state0 = state.detach().clone()
+        self.masks[0] = masks
+        self.t = 0
+
+    def add(self, action, log_prob, value, reward, done, next_obs) -> None:
+        t = self.t
+        self.actions[t], self.log_probs[t], self.values[t] = action, log_prob, value
+        self.rewards[t], self.dones[t] = reward, done
+        for k, v in next_obs.items():
+            self.obs[k][t + 1] = v
+        self.masks[t + 1] = 1.0 - np.asarray(done, dtype=np.float32)
+        self.t += 1
+
+    @property
+    def full(self) -> bool:
+        return self.t == self.T
+
+
+def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Advantages and returns. rewards / dones (T, E), values (T + 1, E) (the last is the bootstrap)."""
+    T = rewards.shape[0]
+    adv = np.zeros_like(rewards, dtype=np.float64)
+    last = np.zeros(rewards.shape[1])
+    for t in reversed(range(T)):
+        keep = 1.0 - dones[t]
+        delta = rewards[t] + gamma * values[t + 1] * keep - values[t]
+        last = delta + gamma * lam * keep * last
+        adv[t] = last
+    return adv.astype(np.float32), (adv + values[:T]).astype(np.float32)
+
+
+def ppo_losses(new_log_probs: torch.Tensor, old_log_probs: torch.Tensor, advantages: torch.Tensor,
+               values: torch.Tensor, old_values: torch.Tensor, returns: torch.Tensor, clip: float,
+               clipped_value_loss: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+    """(policy loss, value loss), both means over the samples."""
+    ratio = torch.exp(new_log_probs - old_log_probs)
+    surrogate = torch.min(ratio * advantages, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * advantages)
+    policy_loss = -surrogate.mean()
+    if clipped_value_loss:
+        clipped = old_values + (values - old_values).clamp(-clip, clip)
+        value_loss = 0.5 * torch.max((values - returns) ** 2, (clipped - returns) ** 2).mean()
+    else:
+        value_loss = 0.5 * ((values - returns) ** 2).mean()
+    return policy_loss, value_loss
+
+
+def _distributed() -> bool:
+    return dist.is_available() and dist.is_initialized()
+
+
+def _global_mean_std(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    stats = torch.tensor([x.sum().item(), (x * x).sum().item(), float(x.numel())], dtype=torch.float64)
+    if _distributed():
+        dist.all_reduce(stats)
+    mean = stats[0] / stats[2]
+    var = (stats[1] / stats[2] - mean * mean).clamp_min(0.0)
+    return mean.float(), var.sqrt().float()
+
+
+class _TrainForward(nn.Module):
+    """The whole training forward in one module call, so DistributedDataParallel sees every
+    parameter used (policy, and for AV-GeN the audio encoder on alternatives + projection head)."""
+
+    def __init__(self, policy: RecurrentPolicy) -> None:
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, obs, state, masks, afso_index=None, alt=None):
+        logits, values, audio = self.policy.forward_sequence(obs, state, masks)
+        if afso_index is None:
+            return logits, values, None, None
+        flat = audio.reshape(-1, audio.shape[-1])[afso_index]
+        alt_features = self.policy.audio(prepare_spectrogram(alt, self.policy.config.spectrogram_scale))
+        head = getattr(self.policy, "project", lambda z: z)
+        return logits, values, head(flat), head(alt_features)
+
+
+class PPO:
+    def __init__(self, policy: RecurrentPolicy, config: PPOConfig, afso: AFSOConfig | None = None,
+                 seed: int = 0) -> None:
+        self.policy, self.config = policy, config
+        self.afso = afso if afso is not None and afso.enabled else None
+        self.optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr, eps=config.adam_eps)
+        forward = _TrainForward(policy)
+        self.forward = nn.parallel.DistributedDataParallel(forward) if _distributed() else forward
+        self.generator = torch.Generator().manual_seed(seed)
+        self.update_count = 0
+
+    def schedule(self, update: int) -> tuple[float, float]:
+        """Learning rate and clip for update ``update`` (linear decay to 0 over ``updates``)."""
+        cfg = self.config
+        frac = 1.0 - update / max(1, cfg.updates) if cfg.linear_decay else 1.0
+        frac = max(frac, 0.0)
+        return cfg.lr * frac, cfg.clip * frac
+
+    def update(self, rollout: Rollout) -> dict[str, float]:
+        cfg = self.config
+        lr, clip = self.schedule(self.update_count)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        adv, returns = gae(rollout.rewards, rollout.values, rollout.dones, cfg.gamma, cfg.gae_lambda)
+        adv_t = torch.from_numpy(adv)
+        if cfg.normalize_advantages:
+            mean, std = _global_mean_std(adv_t)
+            adv_t = (adv_t - mean) / (std + 1e-5)
+        T, E = rollout.T, rollout.E
+        obs = {k: torch.from_numpy(v[:T]) for k, v in rollout.obs.items() if k != "alt_spectrogram"}
+        alt_all = torch.from_numpy(rollout.obs["alt_spectrogram"][:T]) if "alt_spectrogram" in rollout.obs else None
+        actions = torch.from_numpy(rollout.actions)
+        old_log_probs = torch.from_numpy(rollout.log_probs)
+        old_values = torch.from_numpy(rollout.values[:T])
+        returns_t = torch.from_numpy(returns)
+        masks = torch.from_numpy(rollout.masks[:T])
+        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "afso_loss": 0.0, "approx_kl": 0.0,
+                 "clip_fraction": 0.0}
+        per_mb = E // cfg.minibatches
+        n = 0
+        for _ in range(cfg.epochs):
+            order = torch.randperm(E, generator=self.generator) if cfg.minibatches > 1 else torch.arange(E)
+            for m in range(cfg.minibatches):
+                envs = order[m * per_mb : (m + 1) * per_mb]
+                mb_obs = {k: v[:, envs] for k, v in obs.items()}
+                afso_index = alt = None
+                if self.afso is not None and alt_all is not None:
+                    afso_index = sample_indices(T * len(envs), self.afso.batch, self.afso.batch_sampling,
+                                                self.generator)
+                    alt = alt_all[:, envs].reshape(T * len(envs), *alt_all.shape[2:])[afso_index]
+                logits, values, z, z_alt = self.forward(mb_obs, rollout.state0[:, envs], masks[:, envs], afso_index,
+                                                        alt)
+                dist_ = Categorical(logits=logits)
+                new_log_probs = dist_.log_prob(actions[:, envs])
+                entropy = dist_.entropy().mean()
+                policy_loss, value_loss = ppo_losses(new_log_probs, old_log_probs[:, envs], adv_t[:, envs], values,
+                                                     old_values[:, envs], returns_t[:, envs], clip,
+                                                     cfg.clipped_value_loss)
+                loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                afso_loss = torch.zeros(())
+                if z is not None:
+                    afso_loss = info_nce(z, z_alt, self.afso.temperature)
+                    loss = loss + self.afso.weight * afso_loss
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                self.optimizer.step()
+                with torch.no_grad():
+                    log_ratio = new_log_probs - old_log_probs[:, envs]
+                    stats["approx_kl"] += float(((log_ratio.exp() - 1) - log_ratio).mean())
+                    stats["clip_fraction"] += float(((log_ratio.exp() - 1).abs() > clip).float().mean())
+                stats["policy_loss"] += float(policy_loss.detach())
+                stats["value_loss"] += float(value_loss.detach())
+                stats["entropy"] += float(entropy.detach())
+                stats["afso_loss"] += float(afso_loss.detach())
+                n += 1
+        self.update_count += 1
+        out = {k: v / n for k, v in stats.items()}
+        out.update(lr=lr, clip=clip)
+        return out

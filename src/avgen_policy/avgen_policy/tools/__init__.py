@@ -1,0 +1,1 @@
+"""Command-line tools of avgen_policy (``ros2 run avgen_policy <tool> --help``)."""

@@ -1,0 +1,114 @@
+"""Evaluate an agent on fixed benchmark episodes, with 95 % confidence intervals.
+
+Examples:
+  ros2 run avgen_policy evaluate --checkpoint av_gen --split test_unheard --json results/av_gen.json
+  ros2 run avgen_policy evaluate --checkpoint runs/av_wan/best.pt --split val_unheard --episodes 100 --json v.json
+  ros2 run avgen_policy evaluate --checkpoint oracle --split test_heard --json oracle.json
+  ros2 run avgen_policy evaluate --checkpoint av_gen --sounds ~/my_sounds --split test_unheard --json mine.json
+  ros2 run avgen_policy evaluate --checkpoint av_gen --scene ~/maps/office.yaml --episodes 50 --json office.json
+
+--checkpoint is a checkpoint file, a shipped model (av_nav, av_wan, av_gen) or a reference agent
+(random, oracle). Prints a Markdown table; --json writes the summary and per-episode rows (and a
+.md table beside it); --pictures K draws the trajectories of the first K episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from multiprocessing import get_context
+from pathlib import Path
+
+from avgen_policy.checkpoint import load_policy
+from avgen_policy.evaluation import REFERENCE_AGENTS, draw_trajectories, evaluate, markdown_table, report, with_sounds
+from avgen_sim import sounds
+from avgen_sim.cli import tool
+from avgen_sim.episodes import EPISODE_SPLITS, EpisodeSampler, load_split
+from avgen_sim.errors import AvgenError
+from avgen_sim.navgraph import NavGraphConfig
+from avgen_sim.sounds import SoundBank
+from avgen_sim.world import SceneLibrary
+
+
+def _slice(args: tuple) -> tuple[list[dict], dict]:
+    spec, episodes, envs, folder, seed = args
+    import torch
+
+    torch.set_num_threads(1)
+    bank = SoundBank(folder=folder) if folder else None
+    rows, traj, _ = evaluate(spec, episodes, num_envs=envs, bank=bank, seed=seed, progress=False)
+    return rows, traj
+
+
+@tool
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="ros2 run avgen_policy evaluate", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--checkpoint", required=True, help="checkpoint file, shipped model name, random or oracle")
+    p.add_argument("--split", default="test_unheard", choices=sorted(EPISODE_SPLITS), help="benchmark split")
+    p.add_argument("--episodes", type=int, help="only the first N episodes")
+    p.add_argument("--sounds", metavar="DIR", help="use every sound of this folder (round-robin) instead")
+    p.add_argument("--scene", nargs="+", metavar="MAP", help="map_server YAMLs / scene files instead of the split's scenes")
+    p.add_argument("--json", metavar="OUT", help="write the summary and per-episode rows here")
+    p.add_argument("--pictures", type=int, default=0, metavar="K", help="draw the trajectories of the first K episodes")
+    p.add_argument("--envs", type=int, default=8, help="parallel environments per process (default 8)")
+    p.add_argument("--nproc", type=int, default=1, help="processes, each evaluating a slice of the episodes")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args(argv)
+
+    agent = args.checkpoint
+    config = None
+    if agent not in REFERENCE_AGENTS:
+        _, config, _ = load_policy(agent)  # fail early and clearly on a bad checkpoint
+    grid = config.env.grid_size if config is not None else 1.0
+    library = SceneLibrary(nav=NavGraphConfig(grid_size=grid))
+    split_scenes, split_sounds, _ = EPISODE_SPLITS[args.split]
+    if args.scene:
+        n = args.episodes or 100
+        sound_pool = sounds.split_ids(split_sounds)
+        sampler = EpisodeSampler(library, [str(Path(s)) for s in args.scene], sound_pool, seed=args.seed)
+        episodes = [sampler.sample() for _ in range(n)]
+        split_label = f"{args.split}@{'+'.join(Path(s).stem for s in args.scene)}"
+    else:
+        episodes = load_split(args.split)[: args.episodes]
+        split_label = args.split
+    folder = None
+    if args.sounds:
+        bank = SoundBank(folder=args.sounds)  # errors here: empty folder, no usable file
+        folder = args.sounds
+        episodes = with_sounds(episodes, bank.folder_ids)
+        split_label += f"@sounds:{Path(args.sounds).name}"
+    if not episodes:
+        raise AvgenError("no episodes to evaluate")
+    nproc = max(1, min(args.nproc, len(episodes)))
+    chunks = [episodes[i::nproc] for i in range(nproc)]
+    if nproc == 1:
+        results = [_slice((agent, episodes, args.envs, folder, args.seed))]
+    else:
+        with get_context("spawn").Pool(nproc) as pool:
+            results = pool.map(_slice, [(agent, c, args.envs, folder, args.seed + i) for i, c in enumerate(chunks)])
+    rows_by_id, trajectories = {}, {}
+    for rows, traj in results:
+        rows_by_id.update({r["episode_id"]: r for r in rows})
+        trajectories.update(traj)
+    rows = [rows_by_id[e.episode_id] for e in episodes]
+    kind = config.agent if config is not None else agent
+    name = agent if agent in REFERENCE_AGENTS else f"{kind} ({Path(agent).stem})"
+    result = report(rows, name, split_label)
+    table = markdown_table([result])
+    print(table)
+    if args.json:
+        out = Path(args.json)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1))
+        out.with_suffix(".md").write_text(table + "\n")
+        if args.pictures:
+            drawn = draw_trajectories(episodes, trajectories, library, out.with_suffix("").parent / "pictures",
+                                      [e.episode_id for e in episodes[: args.pictures]], Path(agent).stem)
+            for path in drawn:
+                print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,74 @@
+"""Train an agent: AV-NAV, AV-WaN, AV-GeN or an ablation, with a preset sized for a GPU server
+(``paper``: the thesis' sizes and step counts) or for this kind of machine (``cpu``).
+
+Examples:
+  ros2 run avgen_policy train --config av_gen --preset cpu --out runs/av_gen
+  ros2 run avgen_policy train --config av_gen --preset cpu --out runs/av_gen --resume
+  ros2 run avgen_policy train --config av_wan --nproc 2 --seed 3 --out runs/av_wan_s3
+  ros2 run avgen_policy train --list
+
+Writes train.csv / val.csv, TensorBoard events (tb/), last.pt and best.pt into --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import yaml
+
+from avgen_policy.config import available, load_config
+from avgen_policy.trainer import train
+from avgen_sim.cli import tool
+from avgen_sim.config import ConfigError, to_dict
+
+
+def parse_set(items: list[str]) -> dict:
+    """``--set ppo.updates=10 env.num_scenes=3`` -> nested overrides (values parsed as YAML)."""
+    out: dict = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set expects key=value, got '{item}'")
+        key, value = item.split("=", 1)
+        node = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = yaml.safe_load(value)
+    return out
+
+
+@tool
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="ros2 run avgen_policy train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", default="av_gen", help="agent or ablation name, or a YAML file (default av_gen)")
+    p.add_argument("--preset", default="cpu", choices=("cpu", "paper"), help="sizes and step counts (default cpu)")
+    p.add_argument("--seed", type=int, help="seed of the run (default: the config's train.seed)")
+    p.add_argument("--out", help="run folder (default runs/<config>_<preset>_s<seed>)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
+    p.add_argument("--nproc", type=int, default=1, help="data-parallel processes (DD-PPO over torch.distributed)")
+    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="override config values, e.g. ppo.updates=50")
+    p.add_argument("--max-updates", type=int, help="stop after this many updates (the schedules still span the config's)")
+    p.add_argument("--list", action="store_true", help="list the available configs and exit")
+    p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    args = p.parse_args(argv)
+    if args.list:
+        for name in available():
+            print(name)
+        return 0
+    if args.nproc < 1:
+        raise ConfigError("--nproc must be at least 1")
+    config = load_config(args.config, args.preset, parse_set(args.set))
+    if args.print_config:
+        print(json.dumps(to_dict(config), indent=1))
+        return 0
+    seed = config.train.seed if args.seed is None else args.seed
+    out = args.out or f"runs/{config.name}_{args.preset}_s{seed}"
+    stats = train(config, out, seed=seed, resume=args.resume, nproc=args.nproc, max_updates=args.max_updates)
+    print(json.dumps({"out": out, **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in stats.items()}}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

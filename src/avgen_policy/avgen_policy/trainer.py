@@ -1,0 +1,250 @@
+"""Training: rollouts in the simulator, PPO (+ AFSO) updates, logs, validation, checkpoints.
+
+Outputs in the run folder: ``train.csv`` (one row per update), ``val.csv`` (one row per
+validation on val_unheard), TensorBoard events under ``tb/``, ``last.pt`` (every
+``checkpoint_every`` updates and at the end, atomically) and ``best.pt`` (best validation SPL).
+``--resume`` restores the model, optimiser, schedules, every RNG and the counters from
+``last.pt`` and continues; the environments start fresh episodes.
+
+``--nproc N`` runs N processes of decentralised data-parallel PPO (DD-PPO): each process steps
+its own environments, gradients are averaged by DistributedDataParallel over
+``torch.distributed`` (gloo on CPU, NCCL on GPUs); process 0 logs, validates and checkpoints.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import random
+import socket
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from tqdm import tqdm
+
+from avgen_policy import checkpoint
+from avgen_policy.agent import Agent, to_tensors
+from avgen_policy.builders import build_env, build_library, build_policy, training_sampler
+from avgen_policy.config import AgentConfig
+from avgen_policy.evaluation import evaluate
+from avgen_policy.ppo import PPO, Rollout
+from avgen_sim.config import to_dict
+from avgen_sim.episodes import load_split
+
+TRAIN_FIELDS = ["update", "decisions", "elapsed_s", "decisions_per_s", "episodes", "reward", "spl", "sr", "sna",
+                "policy_loss", "value_loss", "entropy", "afso_loss", "approx_kl", "clip_fraction", "lr"]
+VAL_FIELDS = ["update", "decisions", "elapsed_s", "episodes", "spl", "sr", "sna", "distance_to_goal"]
+
+
+class Trainer:
+    def __init__(self, config: AgentConfig, out_dir: str | Path, seed: int | None = None, resume: bool = False,
+                 rank: int = 0, world: int = 1, progress: bool = True, max_updates: int | None = None,
+                 episodes: list | None = None) -> None:
+        self.config = config
+        self.out = Path(out_dir)
+        self.rank, self.world = rank, world
+        self.seed = config.train.seed if seed is None else seed
+        self.progress = progress and rank == 0
+        self.max_updates = max_updates
+        torch.set_num_threads(config.train.threads)
+        worker_seed = self.seed + 1000 * rank
+        random.seed(worker_seed)
+        np.random.seed(worker_seed)
+        torch.manual_seed(self.seed)  # the same initial weights in every process
+        self.library = build_library(config)
+        self.sampler = training_sampler(config, self.library, worker_seed)
+        # ``episodes``: a fixed list to cycle through instead of sampled ones (smoke tests, studies)
+        self.env = build_env(config, self.library, episodes or self.sampler, config.ppo.num_envs, seed=worker_seed)
+        self.policy = build_policy(config)
+        self.ppo = PPO(self.policy, config.ppo, config.afso, seed=worker_seed)
+        self.agent = Agent(self.policy, config.ppo.num_envs, deterministic=False, seed=worker_seed)
+        self.decisions = 0
+        self.elapsed = 0.0
+        self.best_spl = -1.0
+        self.episodes_done = 0
+        self.recent: deque[dict] = deque(maxlen=50)
+        if resume:
+            self._resume()
+        elif rank == 0 and (self.out / "last.pt").exists():
+            raise checkpoint.CheckpointError(f"{self.out} already holds a run (last.pt); use --resume to continue it "
+                                             "or choose another --out")
+
+    # -- checkpoints ----------------------------------------------------------------------------
+    def _payload(self) -> dict:
+        aug = getattr(self.env.audio, "augmenter", None)
+        return {**checkpoint.model_payload(self.policy, self.config), "optimizer": self.ppo.optimizer.state_dict(),
+                "update": self.ppo.update_count, "decisions": self.decisions, "elapsed_s": self.elapsed,
+                "best_spl": self.best_spl, "episodes": self.episodes_done, "seed": self.seed,
+                "git": checkpoint.git_revision(), "rng": checkpoint.rng_state(),
+                "sampler_rng": self.sampler.rng.bit_generator.state,
+                "augment_rng": aug.rng.bit_generator.state if aug is not None else None,
+                "ppo_generator": self.ppo.generator.get_state(), "agent_generator": self.agent.generator.get_state()}
+
+    def _resume(self) -> None:
+        path = self.out / "last.pt"
+        data, config = checkpoint.load(path, expect_agent=self.config.agent)
+        if to_dict(config) != to_dict(self.config):
+            raise checkpoint.CheckpointError(f"{path}: the run was started with another config; resume it with the "
+                                             "same --config, --preset and overrides")
+        self.policy.load_state_dict(data["model"])
+        self.ppo.optimizer.load_state_dict(data["optimizer"])
+        self.ppo.update_count = int(data["update"])
+        self.decisions, self.elapsed = int(data["decisions"]), float(data["elapsed_s"])
+        self.best_spl, self.episodes_done = float(data["best_spl"]), int(data["episodes"])
+        checkpoint.set_rng_state(data["rng"])
+        self.sampler.rng.bit_generator.state = data["sampler_rng"]
+        aug = getattr(self.env.audio, "augmenter", None)
+        if aug is not None and data.get("augment_rng") is not None:
+            aug.rng.bit_generator.state = data["augment_rng"]
+        self.ppo.generator.set_state(data["ppo_generator"])
+        self.agent.generator.set_state(data["agent_generator"])
+
+    def save(self, name: str = "last.pt") -> Path:
+        return checkpoint.save(self.out / name, self._payload())
+
+    # -- logging --------------------------------------------------------------------------------
+    def _csv(self, name: str, fields: list[str], row: dict) -> None:
+        path = self.out / name
+        new = not path.exists()
+        with path.open("a", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+            if new:
+                w.writeheader()
+            w.writerow(row)
+
+    def validate(self) -> dict:
+        episodes = load_split("val_unheard")[: self.config.train.val_episodes]
+        self.policy.eval()
+        rows, _, _ = evaluate("", episodes, num_envs=min(8, len(episodes)), library=self.library,
+                              bank=self.env.audio.renderer.bank, seed=0, progress=False, config=self.config,
+                              policy=self.policy)
+        self.policy.train()
+        return {k: float(np.mean([r[k] for r in rows])) for k in ("spl", "success", "sna", "distance_to_goal")}
+
+    # -- the loop -------------------------------------------------------------------------------
+    def run(self) -> dict:
+        cfg = self.config
+        T, E = cfg.ppo.num_steps, cfg.ppo.num_envs
+        rollout = Rollout(T, E, cfg.model.hidden)
+        writer = None
+        if self.rank == 0:
+            self.out.mkdir(parents=True, exist_ok=True)
+            from torch.utils.tensorboard import SummaryWriter
+
+            writer = SummaryWriter(str(self.out / "tb"))
+        obs = self.env.reset()
+        masks = np.zeros(E, dtype=np.float32)
+        episode_reward = np.zeros(E)
+        total = cfg.ppo.updates if self.max_updates is None else min(cfg.ppo.updates, self.max_updates)
+        bar = tqdm(total=total, initial=self.ppo.update_count, desc=f"train {cfg.name}", disable=not self.progress,
+                   unit="upd", dynamic_ncols=True)
+        start = time.monotonic() - self.elapsed
+        last_stats: dict = {}
+        while self.ppo.update_count < total:
+            t0 = time.monotonic()
+            rollout.start(obs, self.agent.state, masks)
+            for _ in range(T):
+                actions, log_probs, values = self.agent.act(obs)
+                obs, reward, done, info = self.env.step(actions)
+                rollout.add(actions, log_probs, values, reward, done, obs)
+                self.agent.episode_ended(done)
+                episode_reward += reward
+                for e, m in info.get("metrics", {}).items():
+                    self.recent.append({**m, "reward": float(episode_reward[e])})
+                    episode_reward[e] = 0.0
+                    self.episodes_done += 1
+            masks = rollout.masks[T].copy()
+            with torch.no_grad():
+                _, last_values, _, _ = self.policy(to_tensors(obs), self.agent.state, self.agent.masks)
+            rollout.values[T] = last_values.numpy()
+            stats = self.ppo.update(rollout)
+            self.decisions += T * E * self.world
+            self.elapsed = time.monotonic() - start
+            rate = T * E * self.world / max(time.monotonic() - t0, 1e-9)
+            if self.rank != 0:
+                continue
+            recent = list(self.recent)
+            row = {"update": self.ppo.update_count, "decisions": self.decisions, "elapsed_s": round(self.elapsed, 1),
+                   "decisions_per_s": round(rate, 1), "episodes": self.episodes_done,
+                   "reward": np.mean([r["reward"] for r in recent]) if recent else float("nan"),
+                   "spl": np.mean([r["spl"] for r in recent]) if recent else float("nan"),
+                   "sr": np.mean([r["success"] for r in recent]) if recent else float("nan"),
+                   "sna": np.mean([r["sna"] for r in recent]) if recent else float("nan"), **stats}
+            self._csv("train.csv", TRAIN_FIELDS, row)
+            for k in ("reward", "spl", "sr", "sna", "decisions_per_s", *stats):
+                if k in row and np.isfinite(row[k]):
+                    writer.add_scalar(f"train/{k}", row[k], self.decisions)
+            bar.update(1)
+            bar.set_postfix(dps=f"{rate:.0f}", R=f"{row['reward']:.2f}", SPL=f"{row['spl']:.2f}", SR=f"{row['sr']:.2f}")
+            last_stats = row
+            n = self.ppo.update_count
+            out_of_time = cfg.train.max_minutes > 0 and self.elapsed > 60 * cfg.train.max_minutes
+            if n % cfg.train.val_every == 0 or n == total or out_of_time:
+                val = self.validate()
+                self._csv("val.csv", VAL_FIELDS, {"update": n, "decisions": self.decisions,
+                                                   "elapsed_s": round(self.elapsed, 1),
+                                                   "episodes": cfg.train.val_episodes, "spl": val["spl"],
+                                                   "sr": val["success"], "sna": val["sna"],
+                                                   "distance_to_goal": val["distance_to_goal"]})
+                for k, v in val.items():
+                    writer.add_scalar(f"val/{k}", v, self.decisions)
+                if val["spl"] > self.best_spl:
+                    self.best_spl = val["spl"]
+                    self.save("best.pt")
+            if n % cfg.train.checkpoint_every == 0 or n == total or out_of_time:
+                self.save()
+            if out_of_time:
+                bar.write(f"time budget of {cfg.train.max_minutes} min spent after {n} updates: stopping")
+                break
+        bar.close()
+        if writer is not None:
+            writer.close()
+        return last_stats
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _worker(rank: int, world: int, port: int, config: AgentConfig, out_dir: str, seed: int, resume: bool,
+            max_updates: int | None) -> None:
+    backend = "nccl" if torch.cuda.is_available() else "gloo"
+    dist.init_process_group(backend, init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
+    try:
+        Trainer(config, out_dir, seed, resume, rank, world, max_updates=max_updates).run()
+    finally:
+        dist.destroy_process_group()
+
+
+def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool) -> None:
+    """Refuse early (before any process starts) to overwrite a run, or to resume another one."""
+    last = Path(out_dir) / "last.pt"
+    if resume:
+        if not last.exists():
+            raise checkpoint.CheckpointError(f"{last}: nothing to resume (no checkpoint in {out_dir})")
+        _, saved = checkpoint.load(last, expect_agent=config.agent)
+        if to_dict(saved) != to_dict(config):
+            raise checkpoint.CheckpointError(f"{last}: the run was started with another config; resume it with the "
+                                             "same --config, --preset and overrides")
+    elif last.exists():
+        raise checkpoint.CheckpointError(f"{out_dir} already holds a run (last.pt); use --resume to continue it or "
+                                         "choose another --out")
+
+
+def train(config: AgentConfig, out_dir: str | Path, seed: int | None = None, resume: bool = False, nproc: int = 1,
+          max_updates: int | None = None, progress: bool = True) -> dict:
+    check_run_folder(config, out_dir, resume)
+    if nproc <= 1:
+        return Trainer(config, out_dir, seed, resume, progress=progress, max_updates=max_updates).run()
+    import torch.multiprocessing as mp
+
+    os.environ.setdefault("OMP_NUM_THREADS", str(config.train.threads))
+    mp.spawn(_worker, args=(nproc, _free_port(), config, str(out_dir), config.train.seed if seed is None else seed,
+                            resume, max_updates), nprocs=nproc, join=True)
+    return {}

@@ -1,0 +1,252 @@
+"""The environments the policies learn in, on the simulator, perception and planner cores the
+nodes use (one definition of what the agent sees).
+
+:class:`WaypointEnv` (AV-WaN / AV-GeN): each decision the policy picks one of 81 waypoints; the
+planner executes up to 10 low-level actions towards it, the occupancy and acoustic maps are
+updated after every low-level step from the depth and audio heard there, and the next
+observation is the spectrogram at the new pose, the egocentric crops of both maps and the
+waypoints' navigability mask. The decision's reward is the sum of its low-level rewards.
+
+:class:`LowLevelEnv` (AV-NAV): one action per step; depth and spectrogram.
+
+Both can draw an augmented source sound per episode and an alternative sound per step (AFSO):
+the alternative spectrogram is the same BRIR heard with another training sound.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
+from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
+from avgen_planner.planner import STOP_INDEX, PlannerConfig, WaypointPlanner
+from avgen_policy.augment import SoundAugmenter
+from avgen_sim.audio import AudioRenderer, render, render_steady
+from avgen_sim.env import BatchedNavEnv, EnvConfig, RewardConfig
+from avgen_sim.episodes import Episode, EpisodeSampler
+from avgen_sim.features import intensity, spectrogram
+from avgen_sim.navgraph import STOP
+from avgen_sim.world import SceneLibrary
+
+
+@dataclass(frozen=True)
+class WaypointEnvConfig:
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    acoustic: AcousticMapConfig = field(default_factory=AcousticMapConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    max_steps: int = 500
+    depth_cache: int = 8192  # depth images kept per env set (64 KB each): scenes are revisited
+    map_crop: int = 200  # cells of the egocentric geometric crop (0.1 m)
+    map_pool: int = 1  # max-pool factor applied to the crop for the network
+
+
+def pool_max(x: np.ndarray, k: int) -> np.ndarray:
+    """Max-pool the last two axes by k (the crop side must be a multiple of k)."""
+    if k == 1:
+        return x
+    *lead, h, w = x.shape
+    return x.reshape(*lead, h // k, k, w // k, k).max(axis=(-3, -1))
+
+
+class AugmentedAudio:
+    """The environments' audio provider: an :class:`AudioRenderer` whose per-episode source is
+    drawn through sound augmentation, plus AFSO's alternative spectrograms."""
+
+    def __init__(self, renderer: AudioRenderer, augmenter: SoundAugmenter | None = None) -> None:
+        self.renderer, self.augmenter = renderer, augmenter
+        self.sample_rate = renderer.sample_rate
+        self.samples_per_step = renderer.samples_per_step
+
+    def begin_episode(self, env: int, resolved) -> None:
+        if self.augmenter is not None:
+            sound = self.augmenter.draw(base=resolved.episode.sound_id)
+            self.renderer.begin_episode(env, resolved, sound.clip, sound.key)
+        else:
+            self.renderer.begin_episode(env, resolved)
+
+    def render(self, *args):
+        return self.renderer.render(*args)
+
+    def render_features(self, *args):
+        return self.renderer.render_features(*args)
+
+    def heard(self, env: int, listener_xy, yaw: float, step: int) -> np.ndarray:
+        return self.renderer.heard(env, listener_xy, yaw, step)
+
+    def alternative_spectrogram(self, env: int, entry, listener_xy, yaw: float, step: int) -> np.ndarray:
+        """The same BRIR (same place, same goal) heard with another training sound, drawn fresh."""
+        r = self.renderer
+        source = r._episodes[env].source
+        clip = self.augmenter.draw().clip if self.augmenter is not None else r._episodes[env].clip
+        if r.onset_mode == "steady" and len(clip) == r.samples_per_step:
+            spectra = (np.fft.rfft(clip.astype(np.float64)), r.folded(entry, source, listener_xy, yaw))
+            return spectrogram(render_steady(clip, None, step, r.samples_per_step, spectra))
+        return spectrogram(render(clip, r.brir(entry, source, listener_xy, yaw).data, step, r.samples_per_step,
+                                  r.onset_mode))
+
+
+class WaypointEnv:
+    """``num_envs`` AV-WaN environments: ``reset()``, ``step(waypoints)``."""
+
+    def __init__(self, library: SceneLibrary, episodes: EpisodeSampler | Sequence[Episode], num_envs: int,
+                 config: WaypointEnvConfig | None = None, audio: AudioRenderer | None = None,
+                 augmenter: SoundAugmenter | None = None, alternatives: bool = False, autoreset: bool = True) -> None:
+        self.config = cfg = config or WaypointEnvConfig()
+        if cfg.map_crop % cfg.map_pool:
+            raise ValueError(f"map_crop {cfg.map_crop} must be a multiple of map_pool {cfg.map_pool}")
+        self.audio = AugmentedAudio(audio or AudioRenderer(), augmenter)
+        self.alternatives = alternatives
+        self.core = BatchedNavEnv(library, episodes, num_envs,
+                                  EnvConfig(observations=("depth", "pose"), reward=cfg.reward, max_steps=cfg.max_steps,
+                                            depth_cache_size=cfg.depth_cache),
+                                  audio=self.audio, autoreset=False)
+        self.num_envs = num_envs
+        self.autoreset = autoreset
+        self.maps = [OccupancyMap(cfg.occupancy, library.camera) for _ in range(num_envs)]
+        self.acoustic = [AcousticMap(cfg.acoustic) for _ in range(num_envs)]
+        self.planners = [WaypointPlanner(cfg.planner) for _ in range(num_envs)]
+        self.decisions = np.zeros(num_envs, dtype=np.int64)
+
+    # -- observations -------------------------------------------------------------------------
+    def _perceive(self, envs: np.ndarray, depth: np.ndarray, pose: np.ndarray) -> None:
+        """Update both maps of ``envs`` from what they see and hear now."""
+        map_pose = self.core.map_pose(envs)
+        for i, env in enumerate(envs.tolist()):
+            self.maps[env].update(depth[i], pose[i])
+            audio = self.audio.heard(env, map_pose[i, :2], float(map_pose[i, 2]), int(self.core.steps[env]))
+            self.acoustic[env].write(float(pose[i, 0]), float(pose[i, 1]), float(intensity(audio)))
+
+    def _begin(self, envs: np.ndarray) -> None:
+        for env in envs.tolist():
+            self.maps[env].reset()
+            self.acoustic[env].reset()
+            self.planners[env].reset()  # the planner config's seed, as planner_node does
+        obs = self.core.observe(envs)
+        self._perceive(envs, obs["depth"][..., 0], obs["pose"].astype(np.float64))
+
+    def observe(self) -> dict[str, np.ndarray]:
+        cfg = self.config
+        envs = np.arange(self.num_envs)
+        pose = self.core.odom_pose(envs)
+        map_pose = self.core.map_pose(envs)
+        spec, _ = self.audio.render_features(envs, [self.core.entry(e) for e in envs.tolist()], map_pose[:, :2],
+                                             map_pose[:, 2], self.core.steps)
+        occ = np.stack([pool_max(self.maps[e].egocentric_crop(pose[e], cfg.map_crop), cfg.map_pool)
+                        for e in envs.tolist()])
+        acoustic = np.stack([self.acoustic[e].egocentric_crop(pose[e]) for e in envs.tolist()])
+        navigable = np.stack([self.planners[e].navigable_mask(self.maps[e], tuple(pose[e])) for e in envs.tolist()])
+        navigable[:, STOP_INDEX] = True
+        obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic,
+               "navigable": navigable}
+        if self.alternatives:
+            obs["alt_spectrogram"] = np.stack([
+                self.audio.alternative_spectrogram(e, self.core.entry(e), map_pose[e, :2], float(map_pose[e, 2]),
+                                                   int(self.core.steps[e])) for e in envs.tolist()])
+        return obs
+
+    def reset(self, episodes: Sequence[Episode] | None = None) -> dict[str, np.ndarray]:
+        self.core.reset(episodes)
+        self._begin(np.arange(self.num_envs))
+        return self.observe()
+
+    def reset_one(self, env: int, episode: Episode | None = None) -> None:
+        """Start a new episode in one env (evaluation refills finished slots this way)."""
+        self.core.reset_env(env, episode)
+        self._begin(np.array([env]))
+
+    # -- one decision -------------------------------------------------------------------------
+    def step(self, waypoints: np.ndarray, active: np.ndarray | None = None):
+        """Execute one waypoint per env (only the ``active`` ones, when given). Returns obs,
+        reward, done, infos (``metrics`` and ``episode`` of finished episodes, ``low_steps``)."""
+        waypoints = np.asarray(waypoints, dtype=np.int64).reshape(self.num_envs)
+        E = self.num_envs
+        active = np.ones(E, dtype=bool) if active is None else np.asarray(active, dtype=bool).copy()
+        if ((waypoints[active] < 0) | (waypoints[active] > 80)).any():
+            raise ValueError(f"waypoints must be in 0..80, got {waypoints.tolist()}")
+        poses = self.core.odom_pose()
+        for env in np.nonzero(active)[0].tolist():
+            self.planners[env].set_waypoint(int(waypoints[env]), tuple(poses[env]))
+        reward = np.zeros(E, dtype=np.float64)
+        done = np.zeros(E, dtype=bool)
+        low_steps = np.zeros(E, dtype=np.int64)
+        infos: dict = {"metrics": {}, "episode": {}, "trajectory": {}}
+        while active.any():
+            actions = np.full(E, -1, dtype=np.int64)
+            last = np.zeros(E, dtype=bool)
+            poses = self.core.odom_pose()
+            for env in np.nonzero(active)[0].tolist():
+                plan = self.planners[env].step(self.maps[env], tuple(poses[env]))
+                if plan.action is None:
+                    active[env] = False
+                    continue
+                actions[env] = plan.action
+                last[env] = plan.done  # STOP, or a random action for an unreachable waypoint
+            moving = actions >= 0
+            if not moving.any():
+                break
+            obs, r, term, trunc, step_info = self.core.step(np.where(moving, actions, STOP), active=moving)
+            reward += np.where(moving, r, 0.0)
+            low_steps += moving
+            ended = moving & (term | trunc)
+            for env in np.nonzero(ended)[0].tolist():
+                done[env] = True
+                infos["metrics"][env] = step_info["metrics"][env]
+                infos["episode"][env] = step_info["episode"][env]
+                infos["trajectory"][env] = step_info["trajectory"][env]
+            cont = moving & ~ended
+            if cont.any():
+                idx = np.nonzero(cont)[0]
+                self._perceive(idx, obs["depth"][idx, ..., 0], obs["pose"][idx].astype(np.float64))
+            active &= ~ended & ~last
+        self.decisions += 1
+        infos["low_steps"] = low_steps
+        if self.autoreset and done.any():
+            idx = np.nonzero(done)[0]
+            for env in idx.tolist():
+                self.core.reset_env(env)
+            self._begin(idx)
+        return self.observe(), reward.astype(np.float32), done, infos
+
+
+class LowLevelEnv:
+    """AV-NAV's environment: one low-level action per step, depth + spectrogram observations."""
+
+    def __init__(self, library: SceneLibrary, episodes: EpisodeSampler | Sequence[Episode], num_envs: int,
+                 reward: RewardConfig | None = None, max_steps: int = 500, audio: AudioRenderer | None = None,
+                 augmenter: SoundAugmenter | None = None, alternatives: bool = False, autoreset: bool = True) -> None:
+        self.audio = AugmentedAudio(audio or AudioRenderer(), augmenter)
+        self.alternatives = alternatives
+        self.core = BatchedNavEnv(library, episodes, num_envs,
+                                  EnvConfig(observations=("depth", "spectrogram"), reward=reward or RewardConfig(1.0),
+                                            max_steps=max_steps), audio=self.audio, autoreset=autoreset)
+        self.num_envs = num_envs
+
+    def _with_alternatives(self, obs: dict) -> dict:
+        obs = {"depth": obs["depth"], "spectrogram": obs["spectrogram"]}
+        if self.alternatives:
+            pose = self.core.map_pose()
+            obs["alt_spectrogram"] = np.stack([
+                self.audio.alternative_spectrogram(e, self.core.entry(e), pose[e, :2], float(pose[e, 2]),
+                                                   int(self.core.steps[e])) for e in range(self.num_envs)])
+        return obs
+
+    def reset(self, episodes: Sequence[Episode] | None = None) -> dict[str, np.ndarray]:
+        return self._with_alternatives(self.core.reset(episodes))
+
+    def reset_one(self, env: int, episode: Episode | None = None) -> None:
+        self.core.reset_env(env, episode)
+
+    def observe(self) -> dict[str, np.ndarray]:
+        return self._with_alternatives(self.core.observe())
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None):
+        obs, r, term, trunc, info = self.core.step(actions, active)
+        info["low_steps"] = np.ones(self.num_envs, dtype=np.int64) if active is None else np.asarray(active, int)
+        return self._with_alternatives(obs), r, term | trunc, info
+
+
+__all__ = ["AugmentedAudio", "LowLevelEnv", "WaypointEnv", "WaypointEnvConfig", "pool_max"]

@@ -1,0 +1,87 @@
+"""Configs: every agent and ablation under both presets; early, named errors; checkpoints."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from avgen_policy import checkpoint
+from avgen_policy.builders import build_policy
+from avgen_policy.config import available, load_config
+from avgen_sim.config import ConfigError
+
+REQUIRED = {"av_nav", "av_wan", "av_gen", "av_gen_no_aug", "av_gen_no_afso", "av_gen_no_bs", "av_gen_no_ph",
+            "av_gen_mixup_only", "av_gen_reverse_only"}
+
+
+def test_every_agent_and_ablation_has_both_presets():
+    assert REQUIRED <= set(available())
+    for name in available():
+        paper, cpu = load_config(name, "paper"), load_config(name, "cpu")
+        assert paper.agent == cpu.agent
+        assert paper.ppo.updates * paper.ppo.num_envs * paper.ppo.num_steps > cpu.ppo.updates * cpu.ppo.num_envs * cpu.ppo.num_steps
+    gen = load_config("av_gen", "paper")
+    assert (gen.afso.enabled, gen.afso.weight, gen.afso.temperature, gen.afso.batch) == (True, 0.1, 0.07, 256)
+    assert (gen.augment.mixup, gen.augment.reverse, gen.augment.alpha, gen.augment.reverse_prob) == (True, True, 1.0, 0.5)
+    assert (gen.ppo.num_envs, gen.ppo.num_steps, gen.ppo.updates, gen.ppo.clip, gen.ppo.lr) == (5, 150, 10000, 0.1, 2.5e-4)
+    assert load_config("av_nav", "paper").ppo.entropy_coef == 0.2 and load_config("av_nav", "paper").env.distance_reward_scale == 1.0
+    assert not load_config("av_gen_no_aug", "cpu").augment.mixup and load_config("av_gen_no_aug", "cpu").afso.enabled
+    assert not load_config("av_gen_no_afso", "cpu").afso.enabled
+    assert not load_config("av_gen_no_bs", "cpu").afso.batch_sampling
+    assert not load_config("av_gen_no_ph", "cpu").afso.projection_head
+    assert not load_config("av_gen_mixup_only", "cpu").augment.reverse
+    assert not load_config("av_gen_reverse_only", "cpu").augment.mixup
+    rel = load_config("av_gen_released", "cpu")
+    assert not rel.afso.projection_head and rel.afso.weight == 0.2
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"ppo": {"lr2": 1}}, r"unknown key 'ppo\.lr2'"),
+        ({"ppo": {"num_envs": "four"}}, r"ppo\.num_envs: expected an integer"),
+        ({"model": {"hidden": 1.5}}, r"model\.hidden: expected an integer"),
+        ({"env": {"onset_mode": "loud"}}, r"env\.onset_mode: must be one of"),
+        ({"afso": {"enabled": "yes"}}, r"afso\.enabled: expected true or false"),
+        ({"env": {"map_pool": 2}}, r"model\.map_size .* must equal"),
+    ],
+)
+def test_bad_config_values_fail_early_naming_the_key(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config("av_gen", "cpu", overrides)
+
+
+def test_unknown_config_and_preset(tmp_path):
+    with pytest.raises(ConfigError, match="unknown config 'av_gem'"):
+        load_config("av_gem")
+    with pytest.raises(ConfigError, match="unknown preset 'gpu'"):
+        load_config("av_gen", "gpu")
+    bad = tmp_path / "mine.yaml"
+    bad.write_text("agent: av_wan\nbase: {ppo: {clip: 0.2}}\nextra: 1\n")
+    with pytest.raises(ConfigError, match="unknown key 'extra'"):
+        load_config(str(bad))
+
+
+def test_checkpoint_round_trip_and_bad_checkpoints(tmp_path):
+    cfg = load_config("av_wan", "cpu")
+    policy = build_policy(cfg)
+    path = checkpoint.save(tmp_path / "m.pt", checkpoint.model_payload(policy, cfg))
+    torch.load(path, weights_only=True)  # data only, no code
+    loaded, loaded_cfg, _ = checkpoint.load_policy(path)
+    assert loaded_cfg == cfg
+    for a, b in zip(policy.state_dict().values(), loaded.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(checkpoint.CheckpointError, match="a av_wan checkpoint, but a av_gen one is needed"):
+        checkpoint.load(path, expect_agent="av_gen")
+    with pytest.raises(checkpoint.CheckpointError, match="checkpoint not found"):
+        checkpoint.load(tmp_path / "none.pt")
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(checkpoint.CheckpointError, match="not a readable checkpoint"):
+        checkpoint.load(corrupt)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(3)}, other)
+    with pytest.raises(checkpoint.CheckpointError, match="not an avgen-checkpoint file"):
+        checkpoint.load(other)
+    with pytest.raises(checkpoint.CheckpointError, match="unknown model 'av_zzz'"):
+        checkpoint.load("av_zzz")

@@ -1,0 +1,190 @@
+"""sim_node: the simulator on ROS 2 - sensors out, actions in, one step = one second of audio.
+
+  ros2 run avgen_sim sim_node --ros-args \\
+      --params-file $(ros2 pkg prefix --share avgen_bringup)/config/sim_node.yaml
+
+Publishes, all stamped with the sim time of step k (k seconds): /clock, /avgen/audio
+(BinauralAudio), /camera/depth/image_raw (32FC1 metres, REP-118) + /camera/depth/camera_info,
+/odom (odom -> base_link; the episode's start pose is the odom origin), /avgen/episode
+(EpisodeStatus), and for RViz / Foxglove (fixed frame ``odom``): /avgen/scene_map (the scene's
+floor plan, transient local), /avgen/markers (agent, goal) and /avgen/trajectory (Path).
+Subscribes /avgen/action (DiscreteAction): applied only when its stamp is the current step's.
+Serves /avgen/reset_episode (ResetEpisode). If no valid action arrives within
+``republish_after`` seconds (wall clock), the current step is published again, so a lost
+message never stalls the loop. Parameters: see config/sim_node.yaml in avgen_bringup.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import CameraInfo, Image
+from visualization_msgs.msg import Marker, MarkerArray
+
+from avgen_msgs.msg import BinauralAudio, DiscreteAction, EpisodeStatus
+from avgen_msgs.srv import ResetEpisode
+from avgen_sim.errors import AvgenError
+from avgen_sim.ros import convert, qos
+from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
+from avgen_sim.ros.params import declare_config
+from avgen_sim.simloop import MODES, SimConfig, SimulationLoop
+from avgen_sim.visual import scene_grid_in_odom
+
+MODE_NAMES = {v: k for k, v in MODES.items()}
+
+
+class SimNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sim_node")
+        self.warn = RateLimitedWarnings(self)
+        self.sim = SimulationLoop(declare_config(self, SimConfig, "sim"))
+        self.republish_after = self.declare_parameter("republish_after", 1.0).value
+        self.camera_frame = self.declare_parameter("camera_frame", "camera_depth_optical_frame").value
+        self.base_frame = self.declare_parameter("base_frame", "base_link").value
+        self.odom_frame = self.declare_parameter("odom_frame", "odom").value
+        start = self.declare_parameter("start_episode", "").value  # e.g. "test_unheard/0": reset at start-up
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos.CLOCK)
+        self.pub_audio = self.create_publisher(BinauralAudio, "/avgen/audio", qos.SENSOR)
+        self.pub_depth = self.create_publisher(Image, "/camera/depth/image_raw", qos.SENSOR)
+        self.pub_info = self.create_publisher(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
+        self.pub_odom = self.create_publisher(Odometry, "/odom", qos.SENSOR)
+        self.pub_status = self.create_publisher(EpisodeStatus, "/avgen/episode", qos.COMMAND)
+        self.pub_map = self.create_publisher(OccupancyGrid, "/avgen/scene_map", qos.MAP)
+        self.pub_markers = self.create_publisher(MarkerArray, "/avgen/markers", qos.COMMAND)
+        self.pub_traj = self.create_publisher(Path, "/avgen/trajectory", qos.COMMAND)
+        self.create_subscription(DiscreteAction, "/avgen/action", self.on_action, qos.COMMAND)
+        self.create_service(ResetEpisode, "/avgen/reset_episode", self.on_reset)
+        self.create_timer(0.05, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.last_publish = time.monotonic()
+        self.republished = 0
+        if start:
+            split, _, index = start.partition("/")
+            self.start(self.sim.episode_for("benchmark", split, int(index or 0)))
+
+    # -- episodes ---------------------------------------------------------------------------------
+    def start(self, episode) -> None:
+        obs = self.sim.reset(episode)
+        self.publish_scene()
+        self.publish(obs)
+        self.get_logger().info(f"episode {episode.episode_id}: {episode.scene_id}, sound {episode.sound_id}, "
+                               f"geodesic {episode.geodesic:.0f} m")
+
+    def on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response):
+        try:
+            mode = MODE_NAMES.get(request.mode)
+            if mode is None:
+                raise AvgenError(f"unknown mode {request.mode} (0 benchmark, 1 random, 2 custom)")
+            if self.sim.running:
+                self.sim.abort("reset requested")
+                self.publish_status()
+            episode = self.sim.episode_for(mode, request.split, request.index, request.seed, request.map_yaml,
+                                           request.sound)
+            self.start(episode)
+        except AvgenError as exc:
+            response.success, response.message = False, str(exc)
+            self.warn(f"reset refused: {exc}")
+            return response
+        response.success, response.message = True, "started"
+        response.episode_id, response.max_steps = self.sim.status.episode_id, self.sim.status.max_steps
+        return response
+
+    # -- stepping ---------------------------------------------------------------------------------
+    def on_action(self, msg: DiscreteAction) -> None:
+        if not self.sim.running:
+            return
+        stamp = convert.seconds(msg.header.stamp)
+        try:
+            obs = self.sim.act(msg.action, stamp)
+        except AvgenError as exc:
+            self.warn(f"action dropped: {exc}")
+            return
+        if obs is None:
+            self.get_logger().debug(f"stale action for t={stamp} ignored (now t={self.sim.stamp})")
+            return
+        self.publish(obs)
+
+    def on_timer(self) -> None:
+        if self.sim.running and time.monotonic() - self.last_publish > self.republish_after:
+            self.republished += 1
+            self.warn(f"no action for step {self.sim.status.step} within {self.republish_after} s: publishing it again")
+            self.publish(self.sim.observation)
+
+    # -- publishing -------------------------------------------------------------------------------
+    def publish(self, obs) -> None:
+        t = convert.stamp(obs.stamp)
+        self.pub_clock.publish(ClockMsg(clock=t))
+        self.publish_status()  # first: nodes start a new map on a new episode before its first data
+        self.pub_odom.publish(convert.pose_to_odom(obs.pose, t, self.odom_frame, self.base_frame))
+        self.pub_info.publish(convert.camera_info(self.sim.library.camera, t, self.camera_frame))
+        self.pub_depth.publish(convert.depth_to_msg(obs.depth, t, self.camera_frame))
+        self.pub_audio.publish(convert.audio_to_msg(obs.audio, self.sim.audio.sample_rate, t, self.base_frame))
+        self.publish_visuals(t)
+        self.last_publish = time.monotonic()
+
+    def publish_status(self) -> None:
+        st = self.sim.status
+        msg = EpisodeStatus(episode_id=st.episode_id, scene_id=st.scene_id, sound_id=st.sound_id, state=st.state,
+                            reason=st.reason, step=st.step, max_steps=st.max_steps, collisions=st.collisions,
+                            distance_to_goal=st.distance_to_goal, geodesic_start=st.geodesic_start,
+                            oracle_actions=st.oracle_actions, path_length=st.path_length)
+        if st.metrics:
+            msg.success = float(st.metrics["success"])
+            msg.spl, msg.soft_spl, msg.sna = (float(st.metrics[k]) for k in ("spl", "soft_spl", "sna"))
+        msg.header.stamp, msg.header.frame_id = convert.stamp(self.sim.stamp), "map"
+        self.pub_status.publish(msg)
+
+    def publish_scene(self) -> None:
+        env = self.sim.env
+        values, resolution, origin, yaw = scene_grid_in_odom(env.entry(0).scene, env.start_pose[0])
+        msg = convert.occupancy_to_msg(values, resolution, origin[:2], convert.stamp(self.sim.stamp), self.odom_frame)
+        msg.info.origin.orientation = convert.yaw_quaternion(yaw)
+        self.pub_map.publish(msg)
+
+    def publish_visuals(self, t) -> None:
+        env = self.sim.env
+        x0, y0, yaw0 = env.start_pose[0]
+        c, s = np.cos(yaw0), np.sin(yaw0)
+
+        def to_odom(p):
+            dx, dy = p[0] - x0, p[1] - y0
+            return c * dx + s * dy, -s * dx + c * dy
+
+        goal = to_odom(np.asarray(env.episodes[0].goal))
+        pose = self.sim.observation.pose
+        markers = MarkerArray()
+        for i, (ns, xy, colour, kind) in enumerate([("agent", pose[:2], (0.12, 0.47, 0.71), Marker.ARROW),
+                                                     ("goal", goal, (0.84, 0.15, 0.16), Marker.SPHERE)]):
+            m = Marker(ns=ns, id=i, type=kind, action=Marker.ADD)
+            m.header.stamp, m.header.frame_id = t, self.odom_frame
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = float(xy[0]), float(xy[1]), 0.5
+            m.pose.orientation = convert.yaw_quaternion(float(pose[2]) if ns == "agent" else 0.0)
+            m.scale.x, m.scale.y, m.scale.z = (0.6, 0.15, 0.15) if ns == "agent" else (0.4, 0.4, 0.4)
+            m.color.r, m.color.g, m.color.b, m.color.a = (*colour, 0.9)
+            markers.markers.append(m)
+        self.pub_markers.publish(markers)
+        path = Path()
+        path.header.stamp, path.header.frame_id = t, self.odom_frame
+        for p in self.sim.trajectory:
+            ps = PoseStamped()
+            ps.header = path.header
+            ps.pose.position.x, ps.pose.position.y = (float(v) for v in to_odom(p))
+            ps.pose.orientation.w = 1.0
+            path.poses.append(ps)
+        self.pub_traj.publish(path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    if cli_help(argv, __doc__):
+        return 0
+    return run(SimNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
