@@ -36,6 +36,7 @@ class EpisodeResult:
     reason: str
     wall_s: float
     trajectory_odom: list = field(default_factory=list)
+    actions: str = ""  # the applied low-level actions as digits, as the evaluator's rows
 
     def row(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k != "trajectory_odom"}
@@ -105,7 +106,8 @@ class EpisodeClient:
                                  int(s.step) if s else 0, int(s.collisions) if s else 0,
                                  f"timeout after {timeout:.0f} s", wall, path)
         return EpisodeResult(episode_id, float(s.success), float(s.spl), float(s.sna), float(s.soft_spl),
-                             float(s.distance_to_goal), int(s.step), int(s.collisions), s.reason, wall, path)
+                             float(s.distance_to_goal), int(s.step), int(s.collisions), s.reason, wall, path,
+                             "".join(str(int(a)) for a in s.actions))
 
     def close(self) -> None:
         self.executor.shutdown()

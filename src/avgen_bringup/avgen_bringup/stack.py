@@ -46,6 +46,21 @@ def node_specs(checkpoint: str, config_dir: Path, waypoints: bool, overrides: di
     return specs
 
 
+def parse_overrides(items: list[str]) -> dict[str, dict[str, str]]:
+    """``NODE:NAME=VALUE`` strings to ``{node: {name: value}}`` (clear error otherwise)."""
+    names = {n for n, _ in NODES}
+    out: dict[str, dict[str, str]] = {}
+    for item in items:
+        node, sep, rest = item.partition(":")
+        name, eq, value = rest.partition("=")
+        if not sep or not eq or not name:
+            raise AvgenError(f"--param {item!r}: expected NODE:NAME=VALUE, e.g. sim_node:sim.max_steps=100")
+        if node not in names:
+            raise AvgenError(f"--param {item!r}: unknown node '{node}' (one of {', '.join(sorted(names))})")
+        out.setdefault(node, {})[name] = value
+    return out
+
+
 def expected_topics(waypoints: bool) -> list[str]:
     topics = ["/avgen/audio", "/avgen/occupancy", "/avgen/acoustic_map", "/avgen/action"]
     if waypoints:
@@ -74,7 +89,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episode-timeout", type=float, default=300.0, help="wall seconds per episode (default 300)")
     p.add_argument("--graph-timeout", type=float, default=60.0, help="wall seconds for the graph to come up")
     p.add_argument("--no-pictures", action="store_true")
+    p.add_argument("--param", action="append", default=[], metavar="NODE:NAME=VALUE",
+                   help="override a node parameter (repeatable), e.g. sim_node:sim.max_steps=100")
     args = p.parse_args(argv)
+    overrides = parse_overrides(args.param)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     _, config = load(args.checkpoint)  # a clear error now rather than a crashing policy node later
     waypoints = config.agent != "av_nav"
@@ -84,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or f"runs/stack-{time.strftime('%Y%m%d-%H%M%S')}")
     out.mkdir(parents=True, exist_ok=True)
     config_dir = Path(get_package_share_directory("avgen_bringup")) / "config"
-    supervisor = Supervisor(node_specs(args.checkpoint, config_dir, waypoints), out / "logs")
+    supervisor = Supervisor(node_specs(args.checkpoint, config_dir, waypoints, overrides), out / "logs")
     stop = {"now": False}
 
     def interrupt(signum, frame):  # noqa: ARG001

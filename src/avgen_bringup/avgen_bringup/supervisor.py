@@ -26,6 +26,19 @@ def ros2_command() -> str:
     return str(Path(__file__).resolve().parents[3] / "tools" / "bin" / "ros2")
 
 
+def describe_exit(code: int) -> str:
+    """Why a node process ended. ``ros2 run`` passes a killed child's status on as
+    ``sys.exit(-signal)`` (exit status 256 - N), a shell as 128 + N; both name the signal."""
+    for number in (-code, 256 - code, code - 128):
+        if code != 0 and 0 < number < 65:
+            try:
+                name = signal.Signals(number).name
+            except ValueError:
+                continue
+            return f"killed by signal {name}" if number == -code else f"killed by signal {name} (exit status {code})"
+    return f"exited with code {code}"
+
+
 @dataclass
 class NodeSpec:
     name: str
@@ -87,7 +100,7 @@ class Supervisor:
             code = p.popen.poll()
             if code is None:
                 continue
-            why = f"killed by signal {signal.Signals(-code).name}" if code < 0 else f"exited with code {code}"
+            why = describe_exit(code)
             tail = self._log_tail(name)
             p.popen = None
             if p.restarts >= self.max_restarts:

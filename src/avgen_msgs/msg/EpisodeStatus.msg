@@ -23,3 +23,5 @@ float32 success             # 1.0 on success, else 0.0 (valid when state != RUNN
 float32 spl                 # success weighted by path length, 0..1 (valid when done)
 float32 soft_spl            # soft SPL, 0..1 (valid when done)
 float32 sna                 # success weighted by number of actions, 0..1 (valid when done)
+uint8[] actions             # low-level actions applied so far (0 STOP, 1 MOVE_FORWARD, 2 TURN_LEFT,
+                            # 3 TURN_RIGHT): replays the episode exactly

@@ -33,7 +33,7 @@ def build_policy(config: AgentConfig) -> RecurrentPolicy:
 
 def reward_of(config: AgentConfig) -> RewardConfig:
     e = config.env
-    return RewardConfig(e.success_reward, e.distance_reward_scale, e.slack_reward)
+    return RewardConfig(e.success_reward, e.distance_reward_scale, e.slack_reward, e.wrong_stop_reward)
 
 
 def waypoint_env_config(config: AgentConfig) -> WaypointEnvConfig:

@@ -33,6 +33,7 @@ class EnvSetup:
     success_reward: float = 10.0
     distance_reward_scale: float = 0.25  # AV-NAV 1.0
     slack_reward: float = -0.01
+    wrong_stop_reward: float = 0.0  # SoundSpaces: 0 (a STOP away from the goal just ends the episode)
     map_crop: int = 200  # geometric crop side [cells of 0.1 m]
     map_pool: int = 1  # max-pool factor before the network (cpu preset: 3 -> 64 x 64)
 

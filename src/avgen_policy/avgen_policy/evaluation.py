@@ -28,9 +28,11 @@ from avgen_sim.world import SceneLibrary
 REFERENCE_AGENTS = ("random", "oracle")
 
 
-def _row(ep: Episode, metrics: dict, decisions: int) -> dict:
+def _row(ep: Episode, metrics: dict, decisions: int, actions: Sequence[int] = ()) -> dict:
+    """One episode's result; ``actions`` is the low-level action sequence as digits (0 STOP,
+    1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT), enough to replay the episode exactly."""
     return {"episode_id": ep.episode_id, "scene_id": ep.scene_id, "sound_id": ep.sound_id, **metrics,
-            "decisions": int(decisions)}
+            "decisions": int(decisions), "actions": "".join(str(int(a)) for a in actions)}
 
 
 def _run_reference(kind: str, episodes: Sequence[Episode], library: SceneLibrary, num_envs: int, seed: int,
@@ -77,7 +79,7 @@ def _loop(env, episodes, choose: Callable, progress: bool, reset_one: Callable, 
         finished = [e for e in range(E) if active[e] and e in info.get("metrics", {})]
         for e in finished:
             ep = episodes[slot_episode[e]]
-            rows[slot_episode[e]] = _row(ep, info["metrics"][e], decisions[e])
+            rows[slot_episode[e]] = _row(ep, info["metrics"][e], decisions[e], info.get("actions", {}).get(e, ()))
             trajectories[ep.episode_id] = list(info["trajectory"][e])
             decisions[e] = 0
             bar.update(1)

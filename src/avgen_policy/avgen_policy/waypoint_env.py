@@ -173,7 +173,7 @@ class WaypointEnv:
         reward = np.zeros(E, dtype=np.float64)
         done = np.zeros(E, dtype=bool)
         low_steps = np.zeros(E, dtype=np.int64)
-        infos: dict = {"metrics": {}, "episode": {}, "trajectory": {}}
+        infos: dict = {"metrics": {}, "episode": {}, "trajectory": {}, "actions": {}}
         while active.any():
             actions = np.full(E, -1, dtype=np.int64)
             last = np.zeros(E, dtype=bool)
@@ -197,6 +197,7 @@ class WaypointEnv:
                 infos["metrics"][env] = step_info["metrics"][env]
                 infos["episode"][env] = step_info["episode"][env]
                 infos["trajectory"][env] = step_info["trajectory"][env]
+                infos["actions"][env] = step_info["actions"][env]
             cont = moving & ~ended
             if cont.any():
                 idx = np.nonzero(cont)[0]

@@ -11,7 +11,8 @@ Observations (dict): ``depth`` (H, W, 1) float32 metres (REP-118), ``pose`` (3,)
 and with an audio provider attached (:class:`avgen_sim.audio.AudioRenderer`): ``audio`` (2,
 samples) float32, ``spectrogram`` (65, 26, 2) and ``intensity`` () (:mod:`avgen_sim.features`).
 Rewards as SoundSpaces: ``success_reward`` for STOP at the goal, ``distance_reward_scale`` per
-metre of geodesic progress, ``slack_reward`` every step.
+metre of geodesic progress, ``slack_reward`` every step; optionally ``wrong_stop_reward`` for a
+STOP away from the goal (0 in SoundSpaces; the cpu training presets use it, see their configs).
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ class RewardConfig:
     success_reward: float = 10.0
     distance_reward_scale: float = 0.25  # AV-WaN / AV-GeN; AV-NAV uses 1.0
     slack_reward: float = -0.01
+    wrong_stop_reward: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,7 @@ class BatchedNavEnv:
         self.episodes: list[Episode | None] = [None] * E
         self.resolved: list[ResolvedEpisode | None] = [None] * E
         self.trajectories: list[list[int]] = [[] for _ in range(E)]
+        self.actions_taken: list[list[int]] = [[] for _ in range(E)]  # per episode, for replays and equivalence
 
     # -- scene registry -----------------------------------------------------------------------
     def _register(self, entry: SceneEntry) -> int:
@@ -213,6 +216,7 @@ class BatchedNavEnv:
         self.episodes[env] = episode
         self.resolved[env] = res
         self.trajectories[env] = [res.start_node]
+        self.actions_taken[env] = []
         if self.audio is not None:
             self.audio.begin_episode(env, res)
         return res
@@ -295,18 +299,22 @@ class BatchedNavEnv:
         self.distance = self._hops[np.arange(self.num_envs), self.node - offsets] * grid
         stop = act & (actions == STOP)
         success = stop & (self.node == self.goal)
-        reward = cfg.slack_reward + cfg.distance_reward_scale * (previous - self.distance) + cfg.success_reward * success
+        reward = (cfg.slack_reward + cfg.distance_reward_scale * (previous - self.distance) + cfg.success_reward * success
+                  + cfg.wrong_stop_reward * (stop & ~success))
         reward = np.where(act, reward, 0.0)
         terminated = stop
         truncated = act & ~stop & (self.steps >= self.max_steps)
         for env in np.nonzero(moved)[0].tolist():
             self.trajectories[env].append(int(self.node[env] - offsets[env]))
+        for env in np.nonzero(act)[0].tolist():
+            self.actions_taken[env].append(int(actions[env]))
         infos: dict[str, Any] = {"success": success.copy()}
         done = np.nonzero(terminated | truncated)[0]
         if len(done):
             infos["metrics"] = {}
             infos["episode"] = {}
             infos["trajectory"] = {}
+            infos["actions"] = {}
             for env in done.tolist():
                 infos["metrics"][env] = episode_metrics(
                     bool(success[env]),
@@ -319,6 +327,7 @@ class BatchedNavEnv:
                 ).as_dict()
                 infos["episode"][env] = self.episodes[env]
                 infos["trajectory"][env] = list(self.trajectories[env])
+                infos["actions"][env] = list(self.actions_taken[env])
                 if self.autoreset:
                     self.reset_env(env)
         obs = self.observe()

@@ -133,7 +133,7 @@ class SimNode(Node):
         msg = EpisodeStatus(episode_id=st.episode_id, scene_id=st.scene_id, sound_id=st.sound_id, state=st.state,
                             reason=st.reason, step=st.step, max_steps=st.max_steps, collisions=st.collisions,
                             distance_to_goal=st.distance_to_goal, geodesic_start=st.geodesic_start,
-                            oracle_actions=st.oracle_actions, path_length=st.path_length)
+                            oracle_actions=st.oracle_actions, path_length=st.path_length, actions=st.actions)
         if st.metrics:
             msg.success = float(st.metrics["success"])
             msg.spl, msg.soft_spl, msg.sna = (float(st.metrics[k]) for k in ("spl", "soft_spl", "sna"))

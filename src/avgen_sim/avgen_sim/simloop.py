@@ -58,6 +58,7 @@ class Status:
     oracle_actions: int = 0
     path_length: float = 0.0
     metrics: dict = field(default_factory=dict)
+    actions: list[int] = field(default_factory=list)
 
 
 class SimulationLoop:
@@ -153,6 +154,7 @@ class SimulationLoop:
         st = self.status
         st.step, st.collisions = int(env.steps[0]), int(env.collisions[0])
         st.distance_to_goal, st.path_length = float(env.distance[0]), float(env.path_length[0])
+        st.actions.append(int(action))
         self.trajectory.append(env.map_pose()[0][:2].copy())
         if term[0] or trunc[0]:
             m = info["metrics"][0]
