@@ -41,11 +41,31 @@ def av_wan_checkpoint(tmp_path_factory) -> Path:
     return checkpoint.save(tmp_path_factory.mktemp("ckpt") / "av_wan_seed7.pt", checkpoint.model_payload(policy, cfg))
 
 
-def run_stack(ckpt: Path, out: Path, *extra: str, timeout: float = 240.0,
-              while_running=None) -> tuple[subprocess.CompletedProcess | None, dict]:
-    cmd = [str(ROS2), "run", "avgen_bringup", "stack", "--episodes", "1", "--split", SPLIT, "--start", str(INDEX),
-           "--checkpoint", str(ckpt), "--out", str(out), "--no-pictures", "--episode-timeout", "150",
-           "--param", f"sim_node:sim.max_steps={MAX_STEPS}", *extra]
+def run_stack(
+    ckpt: Path, out: Path, *extra: str, timeout: float = 240.0, while_running=None
+) -> tuple[subprocess.CompletedProcess | None, dict]:
+    cmd = [
+        str(ROS2),
+        "run",
+        "avgen_bringup",
+        "stack",
+        "--episodes",
+        "1",
+        "--split",
+        SPLIT,
+        "--start",
+        str(INDEX),
+        "--checkpoint",
+        str(ckpt),
+        "--out",
+        str(out),
+        "--no-pictures",
+        "--episode-timeout",
+        "150",
+        "--param",
+        f"sim_node:sim.max_steps={MAX_STEPS}",
+        *extra,
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
         if while_running is not None:
@@ -115,8 +135,9 @@ def test_killed_node_is_restarted_and_the_episode_ends(av_wan_checkpoint: Path, 
 
     result, report = run_stack(av_wan_checkpoint, out, while_running=kill_mid_episode)
     (row,) = report["rows"]
-    assert any(e.startswith(f"{victim}: killed by signal SIGKILL") and "restarting in" in e
-               for e in report["restarts"]), report
+    assert any(
+        e.startswith(f"{victim}: killed by signal SIGKILL") and "restarting in" in e for e in report["restarts"]
+    ), report
     assert any(e.startswith(f"{victim}: restarted") for e in report["restarts"]), report
     assert row["reason"] in ("success", "wrong_stop", "max_steps") or row["reason"].startswith("timeout"), row
     assert row["reason"] != "" and result.returncode == 0
@@ -125,16 +146,33 @@ def test_killed_node_is_restarted_and_the_episode_ends(av_wan_checkpoint: Path, 
 def test_bad_checkpoint_fails_before_starting_nodes(tmp_path: Path) -> None:
     bad = tmp_path / "broken.pt"
     bad.write_bytes(b"not a checkpoint")
-    r = subprocess.run([str(ROS2), "run", "avgen_bringup", "stack", "--checkpoint", str(bad), "--out",
-                        str(tmp_path / "o")], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [str(ROS2), "run", "avgen_bringup", "stack", "--checkpoint", str(bad), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert "broken.pt" in r.stderr
     assert not (tmp_path / "o" / "logs").exists()
 
 
 def test_bad_param_override_is_a_clear_error(av_wan_checkpoint: Path, tmp_path: Path) -> None:
-    r = subprocess.run([sys.executable, "-m", "avgen_bringup.stack", "--checkpoint", str(av_wan_checkpoint),
-                        "--param", "simnode:sim.max_steps=3", "--out", str(tmp_path / "o")],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "avgen_bringup.stack",
+            "--checkpoint",
+            str(av_wan_checkpoint),
+            "--param",
+            "simnode:sim.max_steps=3",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert "unknown node 'simnode'" in r.stderr

@@ -23,6 +23,7 @@ setup(
         "console_scripts": [
             "doctor = avgen_bringup.doctor:main",
             "stack = avgen_bringup.stack:main",
+            "benchmark = avgen_bringup.benchmark:main",
         ],
     },
 )

@@ -74,6 +74,7 @@ class EpisodeClient:
     def wait_for_graph(self, publishers: list[str], timeout: float, tick=None) -> list[str]:
         """Wait until the reset service answers and every topic has a publisher; returns what
         is still missing (empty when the graph is up)."""
+
         def missing() -> list[str]:
             out = [t for t in publishers if self.node.count_publishers(t) < 1]
             if not self.reset_client.service_is_ready():
@@ -89,8 +90,18 @@ class EpisodeClient:
         future = self.reset_client.call_async(request)
         if not self.spin_until(future.done, 30.0, tick) or not future.result().success:
             why = future.result().message if future.done() else "no answer from /avgen/reset_episode"
-            return EpisodeResult(f"{split}/{index:04d}", 0.0, 0.0, 0.0, 0.0, float("nan"), 0, 0, f"reset failed: {why}",
-                                 time.monotonic() - start)
+            return EpisodeResult(
+                f"{split}/{index:04d}",
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                float("nan"),
+                0,
+                0,
+                f"reset failed: {why}",
+                time.monotonic() - start,
+            )
         episode_id = future.result().episode_id
 
         def finished() -> bool:
@@ -102,12 +113,33 @@ class EpisodeClient:
         wall = time.monotonic() - start
         path = [(p.pose.position.x, p.pose.position.y) for p in self.path.poses] if self.path is not None else []
         if not done:
-            return EpisodeResult(episode_id, 0.0, 0.0, 0.0, 0.0, float(s.distance_to_goal) if s else float("nan"),
-                                 int(s.step) if s else 0, int(s.collisions) if s else 0,
-                                 f"timeout after {timeout:.0f} s", wall, path)
-        return EpisodeResult(episode_id, float(s.success), float(s.spl), float(s.sna), float(s.soft_spl),
-                             float(s.distance_to_goal), int(s.step), int(s.collisions), s.reason, wall, path,
-                             "".join(str(int(a)) for a in s.actions))
+            return EpisodeResult(
+                episode_id,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                float(s.distance_to_goal) if s else float("nan"),
+                int(s.step) if s else 0,
+                int(s.collisions) if s else 0,
+                f"timeout after {timeout:.0f} s",
+                wall,
+                path,
+            )
+        return EpisodeResult(
+            episode_id,
+            float(s.success),
+            float(s.spl),
+            float(s.sna),
+            float(s.soft_spl),
+            float(s.distance_to_goal),
+            int(s.step),
+            int(s.collisions),
+            s.reason,
+            wall,
+            path,
+            "".join(str(int(a)) for a in s.actions),
+        )
 
     def close(self) -> None:
         self.executor.shutdown()

@@ -30,8 +30,13 @@ from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS, load_split
 from avgen_sim.errors import AvgenError
 
-NODES = [("sim_node", "avgen_sim"), ("occupancy_node", "avgen_perception"), ("acoustic_node", "avgen_perception"),
-         ("planner_node", "avgen_planner"), ("policy_node", "avgen_policy")]
+NODES = [
+    ("sim_node", "avgen_sim"),
+    ("occupancy_node", "avgen_perception"),
+    ("acoustic_node", "avgen_perception"),
+    ("planner_node", "avgen_planner"),
+    ("policy_node", "avgen_policy"),
+]
 
 
 def node_specs(checkpoint: str, config_dir: Path, waypoints: bool, overrides: dict | None = None) -> list[NodeSpec]:
@@ -73,14 +78,17 @@ def markdown(summary: dict, label: str) -> str:
         m = summary[key]
         return f"{m['mean'] * scale:.1f} [{m['ci95'][0] * scale:.1f}, {m['ci95'][1] * scale:.1f}]"
 
-    return ("| run | episodes | SR % | SPL % | SNA % |\n|---|---|---|---|---|\n"
-            f"| {label} | {summary['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} |")
+    return (
+        "| run | episodes | SR % | SPL % | SNA % |\n|---|---|---|---|---|\n"
+        f"| {label} | {summary['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} |"
+    )
 
 
 @tool
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="ros2 run avgen_bringup stack", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="ros2 run avgen_bringup stack", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--episodes", type=int, default=5, help="number of episodes (default 5)")
     p.add_argument("--split", default="test_unheard", choices=sorted(EPISODE_SPLITS))
     p.add_argument("--start", type=int, default=0, help="index of the first episode (default 0)")
@@ -89,8 +97,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episode-timeout", type=float, default=300.0, help="wall seconds per episode (default 300)")
     p.add_argument("--graph-timeout", type=float, default=60.0, help="wall seconds for the graph to come up")
     p.add_argument("--no-pictures", action="store_true")
-    p.add_argument("--param", action="append", default=[], metavar="NODE:NAME=VALUE",
-                   help="override a node parameter (repeatable), e.g. sim_node:sim.max_steps=100")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NODE:NAME=VALUE",
+        help="override a node parameter (repeatable), e.g. sim_node:sim.max_steps=100",
+    )
     args = p.parse_args(argv)
     overrides = parse_overrides(args.param)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -105,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     supervisor = Supervisor(node_specs(args.checkpoint, config_dir, waypoints, overrides), out / "logs")
     stop = {"now": False}
 
-    def interrupt(signum, frame):  # noqa: ARG001
+    def interrupt(signum, frame):
         stop["now"] = True
 
     previous = signal.signal(signal.SIGINT, interrupt)
@@ -122,15 +135,20 @@ def main(argv: list[str] | None = None) -> int:
 
         missing = client.wait_for_graph(expected_topics(waypoints), args.graph_timeout, tick)
         if missing:
-            raise AvgenError(f"the graph did not come up within {args.graph_timeout:.0f} s: missing "
-                             f"{', '.join(missing)} (see {out / 'logs'})")
+            raise AvgenError(
+                f"the graph did not come up within {args.graph_timeout:.0f} s: missing "
+                f"{', '.join(missing)} (see {out / 'logs'})"
+            )
         print(f"graph up: {', '.join(supervisor.procs)}", flush=True)
         for i, ep in enumerate(episodes):
             index = args.start + i
             r = client.run_episode(args.split, index, args.episode_timeout, tick)
             rows.append({**r.row(), "scene_id": ep.scene_id, "sound_id": ep.sound_id})
-            print(f"episode {r.episode_id}  {'success' if r.success else 'failure':7s}  SPL {r.spl:.2f}  "
-                  f"SNA {r.sna:.2f}  actions {r.num_actions:3d}  {r.reason}  ({r.wall_s:.1f} s)", flush=True)
+            print(
+                f"episode {r.episode_id}  {'success' if r.success else 'failure':7s}  SPL {r.spl:.2f}  "
+                f"SNA {r.sna:.2f}  actions {r.num_actions:3d}  {r.reason}  ({r.wall_s:.1f} s)",
+                flush=True,
+            )
             if not args.no_pictures and r.trajectory_odom:
                 from avgen_sim.episodes import resolve
                 from avgen_sim.navgraph import HEADING_YAW
@@ -142,10 +160,16 @@ def main(argv: list[str] | None = None) -> int:
                 pts = odom_to_map(r.trajectory_odom, ep.start, HEADING_YAW[ep.start_heading])
                 nodes = [n for n in (g.node_at(float(x), float(y)) for x, y in pts) if n >= 0]
                 (out / "pictures").mkdir(exist_ok=True)
-                draw_scene(res.entry.scene, g, out / "pictures" / f"{r.episode_id.replace('/', '_')}.png",
-                           start=(res.start_node, ep.start_heading), goal=res.goal_node, trajectory=nodes,
-                           shortest_path=g.shortest_path(res.start_node, res.goal_node),
-                           title=f"{config.agent} through ROS: {r.episode_id} ({'success' if r.success else r.reason})")
+                draw_scene(
+                    res.entry.scene,
+                    g,
+                    out / "pictures" / f"{r.episode_id.replace('/', '_')}.png",
+                    start=(res.start_node, ep.start_heading),
+                    goal=res.goal_node,
+                    trajectory=nodes,
+                    shortest_path=g.shortest_path(res.start_node, res.goal_node),
+                    title=f"{config.agent} through ROS: {r.episode_id} ({'success' if r.success else r.reason})",
+                )
     except KeyboardInterrupt:
         print("interrupted: stopping the graph", file=sys.stderr)
     finally:
@@ -158,9 +182,13 @@ def main(argv: list[str] | None = None) -> int:
         table = markdown(summary, f"{config.agent} ({Path(args.checkpoint).stem}) via ROS, {args.split}")
         print(table)
         (out / "summary.md").write_text(table + "\n")
-        (out / "episodes.json").write_text(json.dumps({"summary": summary, "rows": rows,
-                                                       "restarts": supervisor.events}, indent=1))
-        print(f"results: {out}/episodes.json, {out}/summary.md" + ("" if args.no_pictures else f", pictures: {out}/pictures"))
+        (out / "episodes.json").write_text(
+            json.dumps({"summary": summary, "rows": rows, "restarts": supervisor.events}, indent=1)
+        )
+        print(
+            f"results: {out}/episodes.json, {out}/summary.md"
+            + ("" if args.no_pictures else f", pictures: {out}/pictures")
+        )
     return 0 if not stop["now"] else 130
 
 

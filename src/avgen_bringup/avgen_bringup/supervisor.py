@@ -6,6 +6,7 @@ available from PyPI, so this is the small part of them the stack needs.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import shutil
@@ -76,8 +77,9 @@ class Supervisor:
     def _start(self, p: _Proc) -> None:
         if p.log_file is None:
             p.log_file = open(self.log_dir / f"{p.spec.name}.log", "a")  # noqa: SIM115 - closed in stop()
-        p.popen = subprocess.Popen(p.spec.command(), stdout=p.log_file, stderr=subprocess.STDOUT,
-                                   start_new_session=True, env=os.environ.copy())
+        p.popen = subprocess.Popen(
+            p.spec.command(), stdout=p.log_file, stderr=subprocess.STDOUT, start_new_session=True, env=os.environ.copy()
+        )
 
     def start(self) -> None:
         for p in self.procs.values():
@@ -127,10 +129,8 @@ class Supervisor:
     def stop(self, grace: float = 10.0) -> None:
         running = [p for p in self.procs.values() if p.popen is not None and p.popen.poll() is None]
         for p in running:
-            try:
+            with contextlib.suppress(ProcessLookupError):
                 os.killpg(p.popen.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
         deadline = time.monotonic() + grace
         for p in running:
             try:

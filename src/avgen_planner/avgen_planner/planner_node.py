@@ -5,7 +5,8 @@
 
 Subscribes /avgen/occupancy (nav_msgs/OccupancyGrid), /odom, /avgen/waypoint
 (avgen_msgs/Waypoint), /avgen/episode. Publishes /avgen/action (avgen_msgs/DiscreteAction,
-stamped with the observation it answers), /avgen/plan (nav_msgs/Path in odom) and
+stamped with the observation it answers), /avgen/plan (nav_msgs/Path in odom), /avgen/waypoint_marker
+(visualization_msgs/MarkerArray: the current waypoint, for RViz / Foxglove) and
 /avgen/decision_request (avgen_msgs/DecisionRequest, with the 9 x 9 navigability mask) when it
 needs a new waypoint; an unanswered request is repeated after ``decision.retry_after`` seconds
 (wall clock). Out-of-range or stale waypoints are dropped with a warning. Parameters:
@@ -18,10 +19,10 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from visualization_msgs.msg import Marker, MarkerArray
 
 from avgen_msgs.msg import DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
 from avgen_perception.occupancy import OccupancyMap
@@ -49,6 +50,7 @@ class PlannerNode(Node):
         self.episode_id = None
         self.action_pub = self.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
         self.path_pub = self.create_publisher(Path, "/avgen/plan", qos.COMMAND)
+        self.marker_pub = self.create_publisher(MarkerArray, "/avgen/waypoint_marker", qos.COMMAND)
         self.request_pub = self.create_publisher(DecisionRequest, "/avgen/decision_request", qos.COMMAND)
         self.create_subscription(OccupancyGrid, "/avgen/occupancy", self.on_map, qos.MAP)
         self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
@@ -121,15 +123,27 @@ class PlannerNode(Node):
             act.header.stamp, act.header.frame_id = t, "base_link"
             self.action_pub.publish(act)
         if out.path is not None:
-            path = Path()
-            path.header.stamp, path.header.frame_id = t, self.frame_id
-            for x, y in out.path:
-                ps = PoseStamped()
-                ps.header = path.header
-                ps.pose.position.x, ps.pose.position.y = float(x), float(y)
-                ps.pose.orientation.w = 1.0
-                path.poses.append(ps)
-            self.path_pub.publish(path)
+            self.path_pub.publish(convert.path_msg(out.path, t, self.frame_id))
+            if len(out.path):
+                target = out.path[-1]
+                self.marker_pub.publish(
+                    MarkerArray(
+                        markers=[
+                            convert.marker(
+                                "waypoint",
+                                0,
+                                Marker.CYLINDER,
+                                target,
+                                0.0,
+                                (0.3, 0.3, 0.1),
+                                (0.17, 0.63, 0.17),
+                                t,
+                                self.frame_id,
+                                z=0.05,
+                            )
+                        ]
+                    )
+                )
 
 
 def main(argv: list[str] | None = None) -> int:

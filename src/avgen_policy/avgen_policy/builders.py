@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from avgen_planner.planner import PlannerConfig
 from avgen_policy.augment import SoundAugmenter
 from avgen_policy.config import AgentConfig
 from avgen_policy.networks import POLICIES, RecurrentPolicy
@@ -16,7 +17,6 @@ from avgen_sim.episodes import Episode, EpisodeSampler, scene_ids
 from avgen_sim.navgraph import NavGraphConfig
 from avgen_sim.sounds import SoundBank
 from avgen_sim.world import SceneLibrary
-from avgen_planner.planner import PlannerConfig
 
 
 def build_library(config: AgentConfig) -> SceneLibrary:
@@ -33,23 +33,44 @@ def build_policy(config: AgentConfig) -> RecurrentPolicy:
 
 def reward_of(config: AgentConfig) -> RewardConfig:
     e = config.env
-    return RewardConfig(e.success_reward, e.distance_reward_scale, e.slack_reward, e.wrong_stop_reward)
+    return RewardConfig(
+        e.success_reward, e.distance_reward_scale, e.slack_reward, e.wrong_stop_reward, e.wrong_stop_distance_scale
+    )
 
 
 def waypoint_env_config(config: AgentConfig) -> WaypointEnvConfig:
     e = config.env
-    return WaypointEnvConfig(planner=PlannerConfig(grid_size=e.grid_size), reward=reward_of(config),
-                             max_steps=e.max_steps, map_crop=e.map_crop, map_pool=e.map_pool)
+    return WaypointEnvConfig(
+        planner=PlannerConfig(grid_size=e.grid_size),
+        reward=reward_of(config),
+        max_steps=e.max_steps,
+        map_crop=e.map_crop,
+        map_pool=e.map_pool,
+    )
 
 
 def training_sampler(config: AgentConfig, library: SceneLibrary, seed: int) -> EpisodeSampler:
     ids = scene_ids(config.env.scene_split)[: config.env.num_scenes]
-    return EpisodeSampler(library, ids, sounds.split_ids("train"), seed=seed, max_steps=config.env.max_steps,
-                          max_geodesic=config.env.max_geodesic)
+    return EpisodeSampler(
+        library,
+        ids,
+        sounds.split_ids("train"),
+        seed=seed,
+        max_steps=config.env.max_steps,
+        max_geodesic=config.env.max_geodesic,
+    )
 
 
-def build_env(config: AgentConfig, library: SceneLibrary, episodes: EpisodeSampler | Sequence[Episode], num_envs: int,
-              seed: int = 0, training: bool = True, bank: SoundBank | None = None, autoreset: bool = True):
+def build_env(
+    config: AgentConfig,
+    library: SceneLibrary,
+    episodes: EpisodeSampler | Sequence[Episode],
+    num_envs: int,
+    seed: int = 0,
+    training: bool = True,
+    bank: SoundBank | None = None,
+    autoreset: bool = True,
+):
     """The agent's environment. Training adds sound augmentation and AFSO alternatives as the
     config asks; evaluation hears the episodes' own sounds."""
     audio = AudioRenderer(bank, onset_mode=config.env.onset_mode)
@@ -58,7 +79,17 @@ def build_env(config: AgentConfig, library: SceneLibrary, episodes: EpisodeSampl
     if training and (config.augment.mixup or config.augment.reverse or alternatives):
         augmenter = SoundAugmenter(audio.bank, sounds.split_ids("train"), config.augment, seed=seed + 17)
     if config.agent == "av_nav":
-        return LowLevelEnv(library, episodes, num_envs, reward_of(config), config.env.max_steps, audio, augmenter,
-                           alternatives, autoreset)
-    return WaypointEnv(library, episodes, num_envs, waypoint_env_config(config), audio, augmenter, alternatives,
-                       autoreset)
+        return LowLevelEnv(
+            library,
+            episodes,
+            num_envs,
+            reward_of(config),
+            config.env.max_steps,
+            audio,
+            augmenter,
+            alternatives,
+            autoreset,
+        )
+    return WaypointEnv(
+        library, episodes, num_envs, waypoint_env_config(config), audio, augmenter, alternatives, autoreset
+    )

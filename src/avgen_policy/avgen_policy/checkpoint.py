@@ -34,10 +34,16 @@ class CheckpointError(AvgenError):
 
 def git_revision() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).resolve().parent)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True,
-                               timeout=5, cwd=Path(__file__).resolve().parent).stdout.strip()
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=Path(__file__).resolve().parent
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
         return out.stdout.strip() + ("-dirty" if dirty else "") if out.returncode == 0 else "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -46,9 +52,17 @@ def git_revision() -> str:
 def rng_state() -> dict:
     """Every global RNG, as plain data (weights_only checkpoints hold no NumPy objects)."""
     name, key, pos, has_gauss, gauss = np.random.get_state(legacy=True)
-    return {"python": random.getstate(), "torch": torch.get_rng_state(),
-            "numpy": {"name": name, "key": torch.from_numpy(key.astype(np.int64)), "pos": int(pos),
-                      "has_gauss": int(has_gauss), "gauss": float(gauss)}}
+    return {
+        "python": random.getstate(),
+        "torch": torch.get_rng_state(),
+        "numpy": {
+            "name": name,
+            "key": torch.from_numpy(key.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "gauss": float(gauss),
+        },
+    }
 
 
 def set_rng_state(state: dict) -> None:
@@ -87,8 +101,10 @@ def resolve_model(spec: str) -> Path:
     if shipped.exists():
         return shipped
     names = sorted(p.stem for p in MODEL_DIR.glob("*.pt"))
-    raise CheckpointError(f"unknown model '{spec}': not a file, and the shipped models are "
-                          f"{', '.join(names) or '(none yet)'} (or use random / oracle)")
+    raise CheckpointError(
+        f"unknown model '{spec}': not a file, and the shipped models are "
+        f"{', '.join(names) or '(none yet)'} (or use random / oracle)"
+    )
 
 
 def load(spec: str | Path, expect_agent: str | None = None) -> tuple[dict, AgentConfig]:
@@ -103,8 +119,9 @@ def load(spec: str | Path, expect_agent: str | None = None) -> tuple[dict, Agent
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not an {FORMAT} file")
     if data.get("version") != VERSION:
-        raise CheckpointError(f"{path}: checkpoint version {data.get('version')!r} is not supported (this build reads "
-                              f"{VERSION})")
+        raise CheckpointError(
+            f"{path}: checkpoint version {data.get('version')!r} is not supported (this build reads {VERSION})"
+        )
     try:
         config = from_dict(AgentConfig, data["config"])
     except (ConfigError, KeyError) as exc:
@@ -124,8 +141,10 @@ def load_policy(spec: str | Path, expect_agent: str | None = None):
     state = {k: v.float() for k, v in data["model"].items()}
     missing, unexpected = policy.load_state_dict(state, strict=False)
     if missing or unexpected:
-        raise CheckpointError(f"{resolve_model(str(spec))}: weights do not match a {config.agent} of this config "
-                              f"(missing {missing[:3]}, unexpected {unexpected[:3]})")
+        raise CheckpointError(
+            f"{resolve_model(str(spec))}: weights do not match a {config.agent} of this config "
+            f"(missing {missing[:3]}, unexpected {unexpected[:3]})"
+        )
     policy.eval()
     return policy, config, data
 

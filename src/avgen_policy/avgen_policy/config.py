@@ -34,6 +34,7 @@ class EnvSetup:
     distance_reward_scale: float = 0.25  # AV-NAV 1.0
     slack_reward: float = -0.01
     wrong_stop_reward: float = 0.0  # SoundSpaces: 0 (a STOP away from the goal just ends the episode)
+    wrong_stop_distance_scale: float = 0.0  # SoundSpaces: 0; per metre still to go at a wrong STOP
     map_crop: int = 200  # geometric crop side [cells of 0.1 m]
     map_pool: int = 1  # max-pool factor before the network (cpu preset: 3 -> 64 x 64)
 
@@ -63,8 +64,10 @@ class AgentConfig:
         if self.afso.enabled and self.agent != "av_gen":
             raise ValueError("afso.enabled needs agent av_gen (the projection head lives there)")
         if self.env.map_crop // self.env.map_pool != self.model.map_size:
-            raise ValueError(f"model.map_size ({self.model.map_size}) must equal env.map_crop / env.map_pool "
-                             f"({self.env.map_crop} / {self.env.map_pool})")
+            raise ValueError(
+                f"model.map_size ({self.model.map_size}) must equal env.map_crop / env.map_pool "
+                f"({self.env.map_crop} / {self.env.map_pool})"
+            )
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -31,12 +31,19 @@ REFERENCE_AGENTS = ("random", "oracle")
 def _row(ep: Episode, metrics: dict, decisions: int, actions: Sequence[int] = ()) -> dict:
     """One episode's result; ``actions`` is the low-level action sequence as digits (0 STOP,
     1 MOVE_FORWARD, 2 TURN_LEFT, 3 TURN_RIGHT), enough to replay the episode exactly."""
-    return {"episode_id": ep.episode_id, "scene_id": ep.scene_id, "sound_id": ep.sound_id, **metrics,
-            "decisions": int(decisions), "actions": "".join(str(int(a)) for a in actions)}
+    return {
+        "episode_id": ep.episode_id,
+        "scene_id": ep.scene_id,
+        "sound_id": ep.sound_id,
+        **metrics,
+        "decisions": int(decisions),
+        "actions": "".join(str(int(a)) for a in actions),
+    }
 
 
-def _run_reference(kind: str, episodes: Sequence[Episode], library: SceneLibrary, num_envs: int, seed: int,
-                   progress: bool) -> tuple[list[dict], dict]:
+def _run_reference(
+    kind: str, episodes: Sequence[Episode], library: SceneLibrary, num_envs: int, seed: int, progress: bool
+) -> tuple[list[dict], dict]:
     env = BatchedNavEnv(library, episodes, min(num_envs, len(episodes)), EnvConfig(observations=()), autoreset=False)
     rng = np.random.default_rng(seed)
 
@@ -50,8 +57,16 @@ def _run_reference(kind: str, episodes: Sequence[Episode], library: SceneLibrary
     return _loop(env, episodes, choose, progress, lambda e, ep: env.reset_env(e, ep), step, kind)
 
 
-def _loop(env, episodes, choose: Callable, progress: bool, reset_one: Callable, step: Callable, label: str,
-          on_start: Callable | None = None):
+def _loop(
+    env,
+    episodes,
+    choose: Callable,
+    progress: bool,
+    reset_one: Callable,
+    step: Callable,
+    label: str,
+    on_start: Callable | None = None,
+):
     """Run ``episodes`` on ``env``'s E parallel slots. ``choose(obs, active)`` gives actions,
     ``step(actions, active)`` returns (..., info) with ``metrics`` of finished episodes."""
     E = env.num_envs
@@ -95,9 +110,17 @@ def _loop(env, episodes, choose: Callable, progress: bool, reset_one: Callable, 
     return [rows[i] for i in range(len(episodes))], trajectories
 
 
-def evaluate(spec: str, episodes: Sequence[Episode], num_envs: int = 8, library: SceneLibrary | None = None,
-             bank: SoundBank | None = None, seed: int = 0, progress: bool = True,
-             config: AgentConfig | None = None, policy=None) -> tuple[list[dict], dict, str]:
+def evaluate(
+    spec: str,
+    episodes: Sequence[Episode],
+    num_envs: int = 8,
+    library: SceneLibrary | None = None,
+    bank: SoundBank | None = None,
+    seed: int = 0,
+    progress: bool = True,
+    config: AgentConfig | None = None,
+    policy=None,
+) -> tuple[list[dict], dict, str]:
     """Per-episode rows, trajectories (node ids per episode) and the agent kind of ``spec``:
     a checkpoint file, a shipped model name, ``random`` or ``oracle``."""
     if not episodes:
@@ -144,21 +167,32 @@ def report(rows: list[dict], agent: str, split: str) -> dict:
 
 def markdown_table(results: list[dict]) -> str:
     """One row per result: SR, SPL, SNA, distance to goal, each with its 95 % interval."""
-    lines = ["| agent | split | episodes | SR % | SPL % | SNA % | distance to goal m |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| agent | split | episodes | SR % | SPL % | SNA % | distance to goal m |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in results:
-        def cell(key: str, scale: float = 100.0, digits: int = 1) -> str:
+
+        def cell(key: str, scale: float = 100.0, digits: int = 1, r: dict = r) -> str:
             m = r[key]
             lo, hi = m["ci95"]
             return f"{m['mean'] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
 
-        lines.append(f"| {r['agent']} | {r['split']} | {r['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} | "
-                     f"{cell('distance_to_goal', 1.0, 2)} |")
+        lines.append(
+            f"| {r['agent']} | {r['split']} | {r['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} | "
+            f"{cell('distance_to_goal', 1.0, 2)} |"
+        )
     return "\n".join(lines)
 
 
-def draw_trajectories(episodes: Sequence[Episode], trajectories: dict, library: SceneLibrary, out_dir: Path,
-                      which: Sequence[str], agent: str) -> list[Path]:
+def draw_trajectories(
+    episodes: Sequence[Episode],
+    trajectories: dict,
+    library: SceneLibrary,
+    out_dir: Path,
+    which: Sequence[str],
+    agent: str,
+) -> list[Path]:
     """Top-down pictures (thesis figures 4.2-4.4): shortest path in green, the agent in blue."""
     from avgen_sim.episodes import resolve
     from avgen_sim.topdown import draw_scene
@@ -171,9 +205,16 @@ def draw_trajectories(episodes: Sequence[Episode], trajectories: dict, library: 
         res = resolve(ep, library)
         g = res.entry.graph
         out = out_dir / f"{agent}-{eid.replace('/', '_')}.png"
-        draw_scene(res.entry.scene, g, out, start=(res.start_node, ep.start_heading), goal=res.goal_node,
-                   trajectory=trajectories.get(eid), shortest_path=g.shortest_path(res.start_node, res.goal_node),
-                   title=f"{agent}: {eid} ({ep.scene_id}, sound {ep.sound_id})")
+        draw_scene(
+            res.entry.scene,
+            g,
+            out,
+            start=(res.start_node, ep.start_heading),
+            goal=res.goal_node,
+            trajectory=trajectories.get(eid),
+            shortest_path=g.shortest_path(res.start_node, res.goal_node),
+            title=f"{agent}: {eid} ({ep.scene_id}, sound {ep.sound_id})",
+        )
         paths.append(out)
     return paths
 

@@ -172,8 +172,9 @@ class AVWaN(RecurrentPolicy):
         super().__init__(cfg, 3 * cfg.hidden)
         self.audio = audio_encoder(cfg)
         self.map = ConvEncoder(2, (cfg.map_size, cfg.map_size), [(32, 8, 4), (64, 4, 2), (32, 3, 1)], cfg.hidden)
-        self.acoustic = ConvEncoder(1, (cfg.acoustic_crop, cfg.acoustic_crop), [(32, 5, 2), (64, 3, 1), (32, 3, 1)],
-                                    cfg.hidden)
+        self.acoustic = ConvEncoder(
+            1, (cfg.acoustic_crop, cfg.acoustic_crop), [(32, 5, 2), (64, 3, 1), (32, 3, 1)], cfg.hidden
+        )
 
     def encode(self, obs):
         audio = self.audio(prepare_spectrogram(obs["spectrogram"], self.config.spectrogram_scale))
@@ -188,7 +189,9 @@ class AVWaN(RecurrentPolicy):
 class AVGeN(AVWaN):
     kind = "av_gen"
 
-    def __init__(self, cfg: ModelConfig, head_hidden: int = 256, head_out: int = 128, projection_head: bool = True) -> None:
+    def __init__(
+        self, cfg: ModelConfig, head_hidden: int = 256, head_out: int = 128, projection_head: bool = True
+    ) -> None:
         super().__init__(cfg)
         self.head = ProjectionHead(cfg.hidden, head_hidden, head_out) if projection_head else nn.Identity()
 

@@ -41,8 +41,13 @@ class PolicyNode(Node):
         self.sample_rate = int(self.declare_parameter("sample_rate", 16000).value)
         torch.set_num_threads(int(self.declare_parameter("threads", 1).value))
         self.runner = PolicyRunner(checkpoint, seed)
-        self.streams: dict[str, dict[float, object]] = {"audio": {}, "odom": {}, "occupancy": {}, "acoustic": {},
-                                                        "depth": {}}
+        self.streams: dict[str, dict[float, object]] = {
+            "audio": {},
+            "odom": {},
+            "occupancy": {},
+            "acoustic": {},
+            "depth": {},
+        }
         self.pending: DecisionRequest | None = None
         self.answers: dict[int, Waypoint] = {}
         self.actions: dict[float, DiscreteAction] = {}
@@ -99,8 +104,11 @@ class PolicyNode(Node):
 
     def on_occupancy(self, msg: OccupancyGrid) -> None:
         try:
-            grid = OccupancyMap.from_grid_values(convert.msg_to_occupancy(msg), msg.info.resolution,
-                                                 (msg.info.origin.position.x, msg.info.origin.position.y))
+            grid = OccupancyMap.from_grid_values(
+                convert.msg_to_occupancy(msg),
+                msg.info.resolution,
+                (msg.info.origin.position.x, msg.info.origin.position.y),
+            )
         except ValueError as exc:
             self.warn(f"occupancy grid dropped: {exc}")
             return
@@ -130,8 +138,14 @@ class PolicyNode(Node):
         values, resolution = s["acoustic"][t]
         obs = self.runner.observation(s["audio"][t], pose, s["occupancy"][t], values, resolution, req.navigable)
         d = self.runner.decide(obs, pose)
-        msg = Waypoint(request_id=req.request_id, index=d.index, offset_forward=d.offset[0], offset_left=d.offset[1],
-                       spacing=float(self.runner.config.env.grid_size), stop=d.stop)
+        msg = Waypoint(
+            request_id=req.request_id,
+            index=d.index,
+            offset_forward=d.offset[0],
+            offset_left=d.offset[1],
+            spacing=float(self.runner.config.env.grid_size),
+            stop=d.stop,
+        )
         msg.header.stamp, msg.header.frame_id = req.header.stamp, self.frame_id
         msg.target.x, msg.target.y = float(d.target[0]), float(d.target[1])
         self.answers[req.request_id] = msg

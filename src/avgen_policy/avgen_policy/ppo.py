@@ -87,7 +87,9 @@ class Rollout:
         return self.t == self.T
 
 
-def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+def gae(
+    rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, gamma: float, lam: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Advantages and returns. rewards / dones (T, E), values (T + 1, E) (the last is the bootstrap)."""
     T = rewards.shape[0]
     adv = np.zeros_like(rewards, dtype=np.float64)
@@ -100,9 +102,16 @@ def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, gamma: float
     return adv.astype(np.float32), (adv + values[:T]).astype(np.float32)
 
 
-def ppo_losses(new_log_probs: torch.Tensor, old_log_probs: torch.Tensor, advantages: torch.Tensor,
-               values: torch.Tensor, old_values: torch.Tensor, returns: torch.Tensor, clip: float,
-               clipped_value_loss: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+def ppo_losses(
+    new_log_probs: torch.Tensor,
+    old_log_probs: torch.Tensor,
+    advantages: torch.Tensor,
+    values: torch.Tensor,
+    old_values: torch.Tensor,
+    returns: torch.Tensor,
+    clip: float,
+    clipped_value_loss: bool = True,
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(policy loss, value loss), both means over the samples."""
     ratio = torch.exp(new_log_probs - old_log_probs)
     surrogate = torch.min(ratio * advantages, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * advantages)
@@ -147,8 +156,9 @@ class _TrainForward(nn.Module):
 
 
 class PPO:
-    def __init__(self, policy: RecurrentPolicy, config: PPOConfig, afso: AFSOConfig | None = None,
-                 seed: int = 0) -> None:
+    def __init__(
+        self, policy: RecurrentPolicy, config: PPOConfig, afso: AFSOConfig | None = None, seed: int = 0
+    ) -> None:
         self.policy, self.config = policy, config
         self.afso = afso if afso is not None and afso.enabled else None
         self.optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr, eps=config.adam_eps)
@@ -182,8 +192,14 @@ class PPO:
         old_values = torch.from_numpy(rollout.values[:T])
         returns_t = torch.from_numpy(returns)
         masks = torch.from_numpy(rollout.masks[:T])
-        stats = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "afso_loss": 0.0, "approx_kl": 0.0,
-                 "clip_fraction": 0.0}
+        stats = {
+            "policy_loss": 0.0,
+            "value_loss": 0.0,
+            "entropy": 0.0,
+            "afso_loss": 0.0,
+            "approx_kl": 0.0,
+            "clip_fraction": 0.0,
+        }
         per_mb = E // cfg.minibatches
         n = 0
         for _ in range(cfg.epochs):
@@ -193,17 +209,26 @@ class PPO:
                 mb_obs = {k: v[:, envs] for k, v in obs.items()}
                 afso_index = alt = None
                 if self.afso is not None and alt_all is not None:
-                    afso_index = sample_indices(T * len(envs), self.afso.batch, self.afso.batch_sampling,
-                                                self.generator)
+                    afso_index = sample_indices(
+                        T * len(envs), self.afso.batch, self.afso.batch_sampling, self.generator
+                    )
                     alt = alt_all[:, envs].reshape(T * len(envs), *alt_all.shape[2:])[afso_index]
-                logits, values, z, z_alt = self.forward(mb_obs, rollout.state0[:, envs], masks[:, envs], afso_index,
-                                                        alt)
+                logits, values, z, z_alt = self.forward(
+                    mb_obs, rollout.state0[:, envs], masks[:, envs], afso_index, alt
+                )
                 dist_ = Categorical(logits=logits)
                 new_log_probs = dist_.log_prob(actions[:, envs])
                 entropy = dist_.entropy().mean()
-                policy_loss, value_loss = ppo_losses(new_log_probs, old_log_probs[:, envs], adv_t[:, envs], values,
-                                                     old_values[:, envs], returns_t[:, envs], clip,
-                                                     cfg.clipped_value_loss)
+                policy_loss, value_loss = ppo_losses(
+                    new_log_probs,
+                    old_log_probs[:, envs],
+                    adv_t[:, envs],
+                    values,
+                    old_values[:, envs],
+                    returns_t[:, envs],
+                    clip,
+                    cfg.clipped_value_loss,
+                )
                 loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
                 afso_loss = torch.zeros(())
                 if z is not None:

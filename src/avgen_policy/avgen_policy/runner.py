@@ -43,9 +43,16 @@ class PolicyRunner:
         self.episode = episode_id
         self.agent = Agent(self.policy, 1, deterministic=self.waypoints, seed=self.seed)
 
-    def observation(self, audio: np.ndarray, pose: np.ndarray, occupancy: OccupancyMap | None = None,
-                    acoustic_values: np.ndarray | None = None, acoustic_resolution: float = 1.0,
-                    navigable: np.ndarray | None = None, depth: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    def observation(
+        self,
+        audio: np.ndarray,
+        pose: np.ndarray,
+        occupancy: OccupancyMap | None = None,
+        acoustic_values: np.ndarray | None = None,
+        acoustic_resolution: float = 1.0,
+        navigable: np.ndarray | None = None,
+        depth: np.ndarray | None = None,
+    ) -> dict[str, np.ndarray]:
         obs = {"spectrogram": spectrogram(audio)[None]}
         if not self.waypoints:
             obs["depth"] = np.asarray(depth, dtype=np.float32)[None, ..., None]

@@ -35,15 +35,40 @@ from avgen_policy.ppo import PPO, Rollout
 from avgen_sim.config import to_dict
 from avgen_sim.episodes import load_split
 
-TRAIN_FIELDS = ["update", "decisions", "elapsed_s", "decisions_per_s", "episodes", "reward", "spl", "sr", "sna",
-                "policy_loss", "value_loss", "entropy", "afso_loss", "approx_kl", "clip_fraction", "lr"]
+TRAIN_FIELDS = [
+    "update",
+    "decisions",
+    "elapsed_s",
+    "decisions_per_s",
+    "episodes",
+    "reward",
+    "spl",
+    "sr",
+    "sna",
+    "policy_loss",
+    "value_loss",
+    "entropy",
+    "afso_loss",
+    "approx_kl",
+    "clip_fraction",
+    "lr",
+]
 VAL_FIELDS = ["update", "decisions", "elapsed_s", "episodes", "spl", "sr", "sna", "distance_to_goal"]
 
 
 class Trainer:
-    def __init__(self, config: AgentConfig, out_dir: str | Path, seed: int | None = None, resume: bool = False,
-                 rank: int = 0, world: int = 1, progress: bool = True, max_updates: int | None = None,
-                 episodes: list | None = None) -> None:
+    def __init__(
+        self,
+        config: AgentConfig,
+        out_dir: str | Path,
+        seed: int | None = None,
+        resume: bool = False,
+        rank: int = 0,
+        world: int = 1,
+        progress: bool = True,
+        max_updates: int | None = None,
+        episodes: list | None = None,
+    ) -> None:
         self.config = config
         self.out = Path(out_dir)
         self.rank, self.world = rank, world
@@ -70,26 +95,38 @@ class Trainer:
         if resume:
             self._resume()
         elif rank == 0 and (self.out / "last.pt").exists():
-            raise checkpoint.CheckpointError(f"{self.out} already holds a run (last.pt); use --resume to continue it "
-                                             "or choose another --out")
+            raise checkpoint.CheckpointError(
+                f"{self.out} already holds a run (last.pt); use --resume to continue it or choose another --out"
+            )
 
     # -- checkpoints ----------------------------------------------------------------------------
     def _payload(self) -> dict:
         aug = getattr(self.env.audio, "augmenter", None)
-        return {**checkpoint.model_payload(self.policy, self.config), "optimizer": self.ppo.optimizer.state_dict(),
-                "update": self.ppo.update_count, "decisions": self.decisions, "elapsed_s": self.elapsed,
-                "best_spl": self.best_spl, "episodes": self.episodes_done, "seed": self.seed,
-                "git": checkpoint.git_revision(), "rng": checkpoint.rng_state(),
-                "sampler_rng": self.sampler.rng.bit_generator.state,
-                "augment_rng": aug.rng.bit_generator.state if aug is not None else None,
-                "ppo_generator": self.ppo.generator.get_state(), "agent_generator": self.agent.generator.get_state()}
+        return {
+            **checkpoint.model_payload(self.policy, self.config),
+            "optimizer": self.ppo.optimizer.state_dict(),
+            "update": self.ppo.update_count,
+            "decisions": self.decisions,
+            "elapsed_s": self.elapsed,
+            "best_spl": self.best_spl,
+            "episodes": self.episodes_done,
+            "seed": self.seed,
+            "git": checkpoint.git_revision(),
+            "rng": checkpoint.rng_state(),
+            "sampler_rng": self.sampler.rng.bit_generator.state,
+            "augment_rng": aug.rng.bit_generator.state if aug is not None else None,
+            "ppo_generator": self.ppo.generator.get_state(),
+            "agent_generator": self.agent.generator.get_state(),
+        }
 
     def _resume(self) -> None:
         path = self.out / "last.pt"
         data, config = checkpoint.load(path, expect_agent=self.config.agent)
         if to_dict(config) != to_dict(self.config):
-            raise checkpoint.CheckpointError(f"{path}: the run was started with another config; resume it with the "
-                                             "same --config, --preset and overrides")
+            raise checkpoint.CheckpointError(
+                f"{path}: the run was started with another config; resume it with the "
+                "same --config, --preset and overrides"
+            )
         self.policy.load_state_dict(data["model"])
         self.ppo.optimizer.load_state_dict(data["optimizer"])
         self.ppo.update_count = int(data["update"])
@@ -119,9 +156,17 @@ class Trainer:
     def validate(self) -> dict:
         episodes = load_split("val_unheard")[: self.config.train.val_episodes]
         self.policy.eval()
-        rows, _, _ = evaluate("", episodes, num_envs=min(8, len(episodes)), library=self.library,
-                              bank=self.env.audio.renderer.bank, seed=0, progress=False, config=self.config,
-                              policy=self.policy)
+        rows, _, _ = evaluate(
+            "",
+            episodes,
+            num_envs=min(8, len(episodes)),
+            library=self.library,
+            bank=self.env.audio.renderer.bank,
+            seed=0,
+            progress=False,
+            config=self.config,
+            policy=self.policy,
+        )
         self.policy.train()
         return {k: float(np.mean([r[k] for r in rows])) for k in ("spl", "success", "sna", "distance_to_goal")}
 
@@ -140,8 +185,14 @@ class Trainer:
         masks = np.zeros(E, dtype=np.float32)
         episode_reward = np.zeros(E)
         total = cfg.ppo.updates if self.max_updates is None else min(cfg.ppo.updates, self.max_updates)
-        bar = tqdm(total=total, initial=self.ppo.update_count, desc=f"train {cfg.name}", disable=not self.progress,
-                   unit="upd", dynamic_ncols=True)
+        bar = tqdm(
+            total=total,
+            initial=self.ppo.update_count,
+            desc=f"train {cfg.name}",
+            disable=not self.progress,
+            unit="upd",
+            dynamic_ncols=True,
+        )
         start = time.monotonic() - self.elapsed
         last_stats: dict = {}
         while self.ppo.update_count < total:
@@ -168,12 +219,18 @@ class Trainer:
             if self.rank != 0:
                 continue
             recent = list(self.recent)
-            row = {"update": self.ppo.update_count, "decisions": self.decisions, "elapsed_s": round(self.elapsed, 1),
-                   "decisions_per_s": round(rate, 1), "episodes": self.episodes_done,
-                   "reward": np.mean([r["reward"] for r in recent]) if recent else float("nan"),
-                   "spl": np.mean([r["spl"] for r in recent]) if recent else float("nan"),
-                   "sr": np.mean([r["success"] for r in recent]) if recent else float("nan"),
-                   "sna": np.mean([r["sna"] for r in recent]) if recent else float("nan"), **stats}
+            row = {
+                "update": self.ppo.update_count,
+                "decisions": self.decisions,
+                "elapsed_s": round(self.elapsed, 1),
+                "decisions_per_s": round(rate, 1),
+                "episodes": self.episodes_done,
+                "reward": np.mean([r["reward"] for r in recent]) if recent else float("nan"),
+                "spl": np.mean([r["spl"] for r in recent]) if recent else float("nan"),
+                "sr": np.mean([r["success"] for r in recent]) if recent else float("nan"),
+                "sna": np.mean([r["sna"] for r in recent]) if recent else float("nan"),
+                **stats,
+            }
             self._csv("train.csv", TRAIN_FIELDS, row)
             for k in ("reward", "spl", "sr", "sna", "decisions_per_s", *stats):
                 if k in row and np.isfinite(row[k]):
@@ -185,11 +242,20 @@ class Trainer:
             out_of_time = cfg.train.max_minutes > 0 and self.elapsed > 60 * cfg.train.max_minutes
             if n % cfg.train.val_every == 0 or n == total or out_of_time:
                 val = self.validate()
-                self._csv("val.csv", VAL_FIELDS, {"update": n, "decisions": self.decisions,
-                                                   "elapsed_s": round(self.elapsed, 1),
-                                                   "episodes": cfg.train.val_episodes, "spl": val["spl"],
-                                                   "sr": val["success"], "sna": val["sna"],
-                                                   "distance_to_goal": val["distance_to_goal"]})
+                self._csv(
+                    "val.csv",
+                    VAL_FIELDS,
+                    {
+                        "update": n,
+                        "decisions": self.decisions,
+                        "elapsed_s": round(self.elapsed, 1),
+                        "episodes": cfg.train.val_episodes,
+                        "spl": val["spl"],
+                        "sr": val["success"],
+                        "sna": val["sna"],
+                        "distance_to_goal": val["distance_to_goal"],
+                    },
+                )
                 for k, v in val.items():
                     writer.add_scalar(f"val/{k}", v, self.decisions)
                 if val["spl"] > self.best_spl:
@@ -212,8 +278,16 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _worker(rank: int, world: int, port: int, config: AgentConfig, out_dir: str, seed: int, resume: bool,
-            max_updates: int | None) -> None:
+def _worker(
+    rank: int,
+    world: int,
+    port: int,
+    config: AgentConfig,
+    out_dir: str,
+    seed: int,
+    resume: bool,
+    max_updates: int | None,
+) -> None:
     backend = "nccl" if torch.cuda.is_available() else "gloo"
     dist.init_process_group(backend, init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
     try:
@@ -230,21 +304,43 @@ def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool) -> 
             raise checkpoint.CheckpointError(f"{last}: nothing to resume (no checkpoint in {out_dir})")
         _, saved = checkpoint.load(last, expect_agent=config.agent)
         if to_dict(saved) != to_dict(config):
-            raise checkpoint.CheckpointError(f"{last}: the run was started with another config; resume it with the "
-                                             "same --config, --preset and overrides")
+            raise checkpoint.CheckpointError(
+                f"{last}: the run was started with another config; resume it with the "
+                "same --config, --preset and overrides"
+            )
     elif last.exists():
-        raise checkpoint.CheckpointError(f"{out_dir} already holds a run (last.pt); use --resume to continue it or "
-                                         "choose another --out")
+        raise checkpoint.CheckpointError(
+            f"{out_dir} already holds a run (last.pt); use --resume to continue it or choose another --out"
+        )
 
 
-def train(config: AgentConfig, out_dir: str | Path, seed: int | None = None, resume: bool = False, nproc: int = 1,
-          max_updates: int | None = None, progress: bool = True) -> dict:
+def train(
+    config: AgentConfig,
+    out_dir: str | Path,
+    seed: int | None = None,
+    resume: bool = False,
+    nproc: int = 1,
+    max_updates: int | None = None,
+    progress: bool = True,
+) -> dict:
     check_run_folder(config, out_dir, resume)
     if nproc <= 1:
         return Trainer(config, out_dir, seed, resume, progress=progress, max_updates=max_updates).run()
     import torch.multiprocessing as mp
 
     os.environ.setdefault("OMP_NUM_THREADS", str(config.train.threads))
-    mp.spawn(_worker, args=(nproc, _free_port(), config, str(out_dir), config.train.seed if seed is None else seed,
-                            resume, max_updates), nprocs=nproc, join=True)
+    mp.spawn(
+        _worker,
+        args=(
+            nproc,
+            _free_port(),
+            config,
+            str(out_dir),
+            config.train.seed if seed is None else seed,
+            resume,
+            max_updates,
+        ),
+        nprocs=nproc,
+        join=True,
+    )
     return {}

@@ -85,25 +85,43 @@ class AugmentedAudio:
         if r.onset_mode == "steady" and len(clip) == r.samples_per_step:
             spectra = (np.fft.rfft(clip.astype(np.float64)), r.folded(entry, source, listener_xy, yaw))
             return spectrogram(render_steady(clip, None, step, r.samples_per_step, spectra))
-        return spectrogram(render(clip, r.brir(entry, source, listener_xy, yaw).data, step, r.samples_per_step,
-                                  r.onset_mode))
+        return spectrogram(
+            render(clip, r.brir(entry, source, listener_xy, yaw).data, step, r.samples_per_step, r.onset_mode)
+        )
 
 
 class WaypointEnv:
     """``num_envs`` AV-WaN environments: ``reset()``, ``step(waypoints)``."""
 
-    def __init__(self, library: SceneLibrary, episodes: EpisodeSampler | Sequence[Episode], num_envs: int,
-                 config: WaypointEnvConfig | None = None, audio: AudioRenderer | None = None,
-                 augmenter: SoundAugmenter | None = None, alternatives: bool = False, autoreset: bool = True) -> None:
+    def __init__(
+        self,
+        library: SceneLibrary,
+        episodes: EpisodeSampler | Sequence[Episode],
+        num_envs: int,
+        config: WaypointEnvConfig | None = None,
+        audio: AudioRenderer | None = None,
+        augmenter: SoundAugmenter | None = None,
+        alternatives: bool = False,
+        autoreset: bool = True,
+    ) -> None:
         self.config = cfg = config or WaypointEnvConfig()
         if cfg.map_crop % cfg.map_pool:
             raise ValueError(f"map_crop {cfg.map_crop} must be a multiple of map_pool {cfg.map_pool}")
         self.audio = AugmentedAudio(audio or AudioRenderer(), augmenter)
         self.alternatives = alternatives
-        self.core = BatchedNavEnv(library, episodes, num_envs,
-                                  EnvConfig(observations=("depth", "pose"), reward=cfg.reward, max_steps=cfg.max_steps,
-                                            depth_cache_size=cfg.depth_cache),
-                                  audio=self.audio, autoreset=False)
+        self.core = BatchedNavEnv(
+            library,
+            episodes,
+            num_envs,
+            EnvConfig(
+                observations=("depth", "pose"),
+                reward=cfg.reward,
+                max_steps=cfg.max_steps,
+                depth_cache_size=cfg.depth_cache,
+            ),
+            audio=self.audio,
+            autoreset=False,
+        )
         self.num_envs = num_envs
         self.autoreset = autoreset
         self.maps = [OccupancyMap(cfg.occupancy, library.camera) for _ in range(num_envs)]
@@ -133,19 +151,25 @@ class WaypointEnv:
         envs = np.arange(self.num_envs)
         pose = self.core.odom_pose(envs)
         map_pose = self.core.map_pose(envs)
-        spec, _ = self.audio.render_features(envs, [self.core.entry(e) for e in envs.tolist()], map_pose[:, :2],
-                                             map_pose[:, 2], self.core.steps)
-        occ = np.stack([pool_max(self.maps[e].egocentric_crop(pose[e], cfg.map_crop), cfg.map_pool)
-                        for e in envs.tolist()])
+        spec, _ = self.audio.render_features(
+            envs, [self.core.entry(e) for e in envs.tolist()], map_pose[:, :2], map_pose[:, 2], self.core.steps
+        )
+        occ = np.stack(
+            [pool_max(self.maps[e].egocentric_crop(pose[e], cfg.map_crop), cfg.map_pool) for e in envs.tolist()]
+        )
         acoustic = np.stack([self.acoustic[e].egocentric_crop(pose[e]) for e in envs.tolist()])
         navigable = np.stack([self.planners[e].navigable_mask(self.maps[e], tuple(pose[e])) for e in envs.tolist()])
         navigable[:, STOP_INDEX] = True
-        obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic,
-               "navigable": navigable}
+        obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic, "navigable": navigable}
         if self.alternatives:
-            obs["alt_spectrogram"] = np.stack([
-                self.audio.alternative_spectrogram(e, self.core.entry(e), map_pose[e, :2], float(map_pose[e, 2]),
-                                                   int(self.core.steps[e])) for e in envs.tolist()])
+            obs["alt_spectrogram"] = np.stack(
+                [
+                    self.audio.alternative_spectrogram(
+                        e, self.core.entry(e), map_pose[e, :2], float(map_pose[e, 2]), int(self.core.steps[e])
+                    )
+                    for e in envs.tolist()
+                ]
+            )
         return obs
 
     def reset(self, episodes: Sequence[Episode] | None = None) -> dict[str, np.ndarray]:
@@ -216,23 +240,42 @@ class WaypointEnv:
 class LowLevelEnv:
     """AV-NAV's environment: one low-level action per step, depth + spectrogram observations."""
 
-    def __init__(self, library: SceneLibrary, episodes: EpisodeSampler | Sequence[Episode], num_envs: int,
-                 reward: RewardConfig | None = None, max_steps: int = 500, audio: AudioRenderer | None = None,
-                 augmenter: SoundAugmenter | None = None, alternatives: bool = False, autoreset: bool = True) -> None:
+    def __init__(
+        self,
+        library: SceneLibrary,
+        episodes: EpisodeSampler | Sequence[Episode],
+        num_envs: int,
+        reward: RewardConfig | None = None,
+        max_steps: int = 500,
+        audio: AudioRenderer | None = None,
+        augmenter: SoundAugmenter | None = None,
+        alternatives: bool = False,
+        autoreset: bool = True,
+    ) -> None:
         self.audio = AugmentedAudio(audio or AudioRenderer(), augmenter)
         self.alternatives = alternatives
-        self.core = BatchedNavEnv(library, episodes, num_envs,
-                                  EnvConfig(observations=("depth", "spectrogram"), reward=reward or RewardConfig(1.0),
-                                            max_steps=max_steps), audio=self.audio, autoreset=autoreset)
+        self.core = BatchedNavEnv(
+            library,
+            episodes,
+            num_envs,
+            EnvConfig(observations=("depth", "spectrogram"), reward=reward or RewardConfig(1.0), max_steps=max_steps),
+            audio=self.audio,
+            autoreset=autoreset,
+        )
         self.num_envs = num_envs
 
     def _with_alternatives(self, obs: dict) -> dict:
         obs = {"depth": obs["depth"], "spectrogram": obs["spectrogram"]}
         if self.alternatives:
             pose = self.core.map_pose()
-            obs["alt_spectrogram"] = np.stack([
-                self.audio.alternative_spectrogram(e, self.core.entry(e), pose[e, :2], float(pose[e, 2]),
-                                                   int(self.core.steps[e])) for e in range(self.num_envs)])
+            obs["alt_spectrogram"] = np.stack(
+                [
+                    self.audio.alternative_spectrogram(
+                        e, self.core.entry(e), pose[e, :2], float(pose[e, 2]), int(self.core.steps[e])
+                    )
+                    for e in range(self.num_envs)
+                ]
+            )
         return obs
 
     def reset(self, episodes: Sequence[Episode] | None = None) -> dict[str, np.ndarray]:

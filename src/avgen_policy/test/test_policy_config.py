@@ -10,21 +10,47 @@ from avgen_policy.builders import build_policy
 from avgen_policy.config import available, load_config
 from avgen_sim.config import ConfigError
 
-REQUIRED = {"av_nav", "av_wan", "av_gen", "av_gen_no_aug", "av_gen_no_afso", "av_gen_no_bs", "av_gen_no_ph",
-            "av_gen_mixup_only", "av_gen_reverse_only"}
+REQUIRED = {
+    "av_nav",
+    "av_wan",
+    "av_gen",
+    "av_gen_no_aug",
+    "av_gen_no_afso",
+    "av_gen_no_bs",
+    "av_gen_no_ph",
+    "av_gen_mixup_only",
+    "av_gen_reverse_only",
+}
 
 
 def test_every_agent_and_ablation_has_both_presets():
-    assert REQUIRED <= set(available())
+    assert set(available()) >= REQUIRED
     for name in available():
         paper, cpu = load_config(name, "paper"), load_config(name, "cpu")
         assert paper.agent == cpu.agent
-        assert paper.ppo.updates * paper.ppo.num_envs * paper.ppo.num_steps > cpu.ppo.updates * cpu.ppo.num_envs * cpu.ppo.num_steps
+        assert (
+            paper.ppo.updates * paper.ppo.num_envs * paper.ppo.num_steps
+            > cpu.ppo.updates * cpu.ppo.num_envs * cpu.ppo.num_steps
+        )
     gen = load_config("av_gen", "paper")
     assert (gen.afso.enabled, gen.afso.weight, gen.afso.temperature, gen.afso.batch) == (True, 0.1, 0.07, 256)
-    assert (gen.augment.mixup, gen.augment.reverse, gen.augment.alpha, gen.augment.reverse_prob) == (True, True, 1.0, 0.5)
-    assert (gen.ppo.num_envs, gen.ppo.num_steps, gen.ppo.updates, gen.ppo.clip, gen.ppo.lr) == (5, 150, 10000, 0.1, 2.5e-4)
-    assert load_config("av_nav", "paper").ppo.entropy_coef == 0.2 and load_config("av_nav", "paper").env.distance_reward_scale == 1.0
+    assert (gen.augment.mixup, gen.augment.reverse, gen.augment.alpha, gen.augment.reverse_prob) == (
+        True,
+        True,
+        1.0,
+        0.5,
+    )
+    assert (gen.ppo.num_envs, gen.ppo.num_steps, gen.ppo.updates, gen.ppo.clip, gen.ppo.lr) == (
+        5,
+        150,
+        10000,
+        0.1,
+        2.5e-4,
+    )
+    assert (
+        load_config("av_nav", "paper").ppo.entropy_coef == 0.2
+        and load_config("av_nav", "paper").env.distance_reward_scale == 1.0
+    )
     assert not load_config("av_gen_no_aug", "cpu").augment.mixup and load_config("av_gen_no_aug", "cpu").afso.enabled
     assert not load_config("av_gen_no_afso", "cpu").afso.enabled
     assert not load_config("av_gen_no_bs", "cpu").afso.batch_sampling

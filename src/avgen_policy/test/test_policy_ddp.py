@@ -18,10 +18,12 @@ T, E = 5, 4
 
 def make_rollout(envs: slice) -> Rollout:
     rng = np.random.default_rng(0)
-    obs = {"spectrogram": rng.random((T + 1, E, 65, 26, 2), dtype=np.float32),
-           "occupancy": rng.random((T + 1, E, 2, 48, 48), dtype=np.float32),
-           "acoustic": rng.random((T + 1, E, 20, 20), dtype=np.float32) * 1e-3,
-           "navigable": rng.random((T + 1, E, 81)) < 0.7}
+    obs = {
+        "spectrogram": rng.random((T + 1, E, 65, 26, 2), dtype=np.float32),
+        "occupancy": rng.random((T + 1, E, 2, 48, 48), dtype=np.float32),
+        "acoustic": rng.random((T + 1, E, 20, 20), dtype=np.float32) * 1e-3,
+        "navigable": rng.random((T + 1, E, 81)) < 0.7,
+    }
     obs["navigable"][..., 40] = True
     actions = np.array([[rng.choice(np.nonzero(obs["navigable"][t, e])[0]) for e in range(E)] for t in range(T)])
     n = envs.stop - envs.start

@@ -45,10 +45,12 @@ def test_clipped_surrogate_and_value_loss_by_hand():
 
 
 def waypoint_obs(batch: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
-    return {"spectrogram": torch.from_numpy(rng.random((batch, 65, 26, 2), dtype=np.float32)),
-            "occupancy": torch.from_numpy(rng.random((batch, 2, 48, 48), dtype=np.float32)),
-            "acoustic": torch.from_numpy(rng.random((batch, 20, 20), dtype=np.float32) * 1e-3),
-            "navigable": torch.ones(batch, 81, dtype=torch.bool)}
+    return {
+        "spectrogram": torch.from_numpy(rng.random((batch, 65, 26, 2), dtype=np.float32)),
+        "occupancy": torch.from_numpy(rng.random((batch, 2, 48, 48), dtype=np.float32)),
+        "acoustic": torch.from_numpy(rng.random((batch, 20, 20), dtype=np.float32) * 1e-3),
+        "navigable": torch.ones(batch, 81, dtype=torch.bool),
+    }
 
 
 def test_hidden_state_is_reset_at_episode_boundaries():
@@ -98,8 +100,10 @@ def test_masked_waypoints_are_never_chosen():
 
 def test_av_nav_acts_over_four_low_level_actions():
     policy = AVNav(ModelConfig(hidden=16, audio_channels=(4, 4, 4)))
-    obs = {"spectrogram": np.zeros((2, 65, 26, 2), np.float32),
-           "depth": np.full((2, 128, 128, 1), np.inf, np.float32)}  # REP-118 +inf: far, not NaN
+    obs = {
+        "spectrogram": np.zeros((2, 65, 26, 2), np.float32),
+        "depth": np.full((2, 128, 128, 1), np.inf, np.float32),
+    }  # REP-118 +inf: far, not NaN
     actions, log_probs, values = Agent(policy, 2).act(obs)
     assert set(actions.tolist()) <= {0, 1, 2, 3} and np.isfinite(values).all() and np.isfinite(log_probs).all()
 

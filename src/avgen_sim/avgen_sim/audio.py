@@ -39,8 +39,9 @@ def folded_spectrum(rir: np.ndarray, samples: int) -> np.ndarray:
     return np.fft.rfft(folded, axis=1)
 
 
-def render_steady(clip: np.ndarray, rir: np.ndarray, step: int, samples: int,
-                  spectra: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def render_steady(
+    clip: np.ndarray, rir: np.ndarray, step: int, samples: int, spectra: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
     """Step ``step`` of the looped ``clip`` (P,) heard through ``rir`` (2, L) -> (2, samples).
     ``spectra`` = (rfft of the clip, :func:`folded_spectrum` of the RIR), when already known."""
     clip = np.asarray(clip, dtype=np.float64)
@@ -118,8 +119,14 @@ class AudioRenderer:
         return self._models[sid]
 
     def _entry(self, entry: SceneEntry, source_xy, listener_xy, yaw: float) -> list:
-        key = (entry.scene.scene_id, float(source_xy[0]), float(source_xy[1]), float(listener_xy[0]),
-               float(listener_xy[1]), float(yaw))
+        key = (
+            entry.scene.scene_id,
+            float(source_xy[0]),
+            float(source_xy[1]),
+            float(listener_xy[0]),
+            float(listener_xy[1]),
+            float(yaw),
+        )
         hit = self._brirs.get(key)
         if hit is not None:
             self._brirs.move_to_end(key)
@@ -187,11 +194,21 @@ class AudioRenderer:
         if self.onset_mode == "steady" and len(ep.clip) == self.samples_per_step:
             if ep.clip_spectrum is None:
                 ep.clip_spectrum = np.fft.rfft(ep.clip.astype(np.float64))
-            audio = render_steady(ep.clip, None, k, self.samples_per_step,
-                                  (ep.clip_spectrum, self.folded(ep.entry, ep.source, listener_xy, yaw)))
+            audio = render_steady(
+                ep.clip,
+                None,
+                k,
+                self.samples_per_step,
+                (ep.clip_spectrum, self.folded(ep.entry, ep.source, listener_xy, yaw)),
+            )
         else:
-            audio = render(ep.clip, self.brir(ep.entry, ep.source, listener_xy, yaw).data, k, self.samples_per_step,
-                           self.onset_mode)
+            audio = render(
+                ep.clip,
+                self.brir(ep.entry, ep.source, listener_xy, yaw).data,
+                k,
+                self.samples_per_step,
+                self.onset_mode,
+            )
         self._audio[key] = audio
         if len(self._audio) > self._audio_cache:
             self._audio.popitem(last=False)

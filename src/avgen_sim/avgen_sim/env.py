@@ -11,8 +11,10 @@ Observations (dict): ``depth`` (H, W, 1) float32 metres (REP-118), ``pose`` (3,)
 and with an audio provider attached (:class:`avgen_sim.audio.AudioRenderer`): ``audio`` (2,
 samples) float32, ``spectrogram`` (65, 26, 2) and ``intensity`` () (:mod:`avgen_sim.features`).
 Rewards as SoundSpaces: ``success_reward`` for STOP at the goal, ``distance_reward_scale`` per
-metre of geodesic progress, ``slack_reward`` every step; optionally ``wrong_stop_reward`` for a
-STOP away from the goal (0 in SoundSpaces; the cpu training presets use it, see their configs).
+metre of geodesic progress, ``slack_reward`` every step. Optional, 0 in SoundSpaces: a STOP away
+from the goal gets ``wrong_stop_reward`` plus ``-wrong_stop_distance_scale`` per metre of geodesic
+distance still to go (a terminal term that takes back the progress reward of a stop short of the
+goal; the cpu training presets use it, see their configs).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class RewardConfig:
     distance_reward_scale: float = 0.25  # AV-WaN / AV-GeN; AV-NAV uses 1.0
     slack_reward: float = -0.01
     wrong_stop_reward: float = 0.0
+    wrong_stop_distance_scale: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -299,8 +302,12 @@ class BatchedNavEnv:
         self.distance = self._hops[np.arange(self.num_envs), self.node - offsets] * grid
         stop = act & (actions == STOP)
         success = stop & (self.node == self.goal)
-        reward = (cfg.slack_reward + cfg.distance_reward_scale * (previous - self.distance) + cfg.success_reward * success
-                  + cfg.wrong_stop_reward * (stop & ~success))
+        reward = (
+            cfg.slack_reward
+            + cfg.distance_reward_scale * (previous - self.distance)
+            + cfg.success_reward * success
+            + (cfg.wrong_stop_reward - cfg.wrong_stop_distance_scale * self.distance) * (stop & ~success)
+        )
         reward = np.where(act, reward, 0.0)
         terminated = stop
         truncated = act & ~stop & (self.steps >= self.max_steps)

@@ -164,9 +164,12 @@ def sample_episode(
     max_tries: int = 200,
     max_steps: int = MAX_STEPS,
     max_geodesic: float = 0.0,
+    min_geodesic: float = MIN_GEODESIC,
+    min_ratio: float = MIN_RATIO,
 ) -> Episode:
-    """A random episode of a scene that passes the filters (geodesic > 4 m, ratio > 1.1; and
-    geodesic <= ``max_geodesic`` when that is set, a training curriculum)."""
+    """A random episode of a scene that passes the filters (geodesic > ``min_geodesic``, 4 m, and
+    geodesic / euclidean > ``min_ratio``, 1.1, as the benchmark; and geodesic <= ``max_geodesic``
+    when that is set, a training curriculum)."""
     graph = entry.graph
     n = graph.num_nodes
     for _ in range(max_tries):
@@ -174,7 +177,7 @@ def sample_episode(
         hops = graph.distances_from(goal)
         dist = hops * graph.grid_size
         eucl = np.hypot(*(graph.positions - graph.positions[goal]).T)
-        ok = (hops >= 0) & (dist > MIN_GEODESIC) & (dist > MIN_RATIO * np.maximum(eucl, 1e-9))
+        ok = (hops >= 0) & (dist > min_geodesic) & (dist > min_ratio * np.maximum(eucl, 1e-9))
         if max_geodesic > 0:
             ok &= dist <= max_geodesic
         candidates = np.nonzero(ok)[0]
@@ -186,7 +189,7 @@ def sample_episode(
         return make_episode(entry, start, heading, goal, sound, episode_id, max_steps)
     raise EpisodeError(
         f"scene {entry.scene.scene_id}: no start/goal pair passes the episode filters "
-        f"(geodesic > {MIN_GEODESIC} m, geodesic/euclidean > {MIN_RATIO})"
+        f"(geodesic > {min_geodesic} m, geodesic/euclidean > {min_ratio})"
     )
 
 
@@ -201,6 +204,8 @@ class EpisodeSampler:
         seed: int = 0,
         max_steps: int = MAX_STEPS,
         max_geodesic: float = 0.0,
+        min_geodesic: float = MIN_GEODESIC,
+        min_ratio: float = MIN_RATIO,
     ) -> None:
         if not scene_list:
             raise EpisodeError("the episode sampler needs at least one scene")
@@ -210,6 +215,7 @@ class EpisodeSampler:
         self.rng = np.random.default_rng(seed)
         self.max_steps = max_steps
         self.max_geodesic = max_geodesic
+        self.min_geodesic, self.min_ratio = min_geodesic, min_ratio
         self.count = 0
 
     def reseed(self, seed: int) -> None:
@@ -220,8 +226,14 @@ class EpisodeSampler:
         scene = self.scenes[int(self.rng.integers(len(self.scenes)))]
         self.count += 1
         return sample_episode(
-            self.library.get(scene), self.rng, self.sounds, f"train/{self.count:07d}", max_steps=self.max_steps,
+            self.library.get(scene),
+            self.rng,
+            self.sounds,
+            f"train/{self.count:07d}",
+            max_steps=self.max_steps,
             max_geodesic=self.max_geodesic,
+            min_geodesic=self.min_geodesic,
+            min_ratio=self.min_ratio,
         )
 
     def __iter__(self) -> Iterator[Episode]:

@@ -35,7 +35,7 @@ def stft_magnitude(audio: np.ndarray) -> np.ndarray:
     """|STFT| of (..., samples) -> (..., 257, frames), centred frames with zero padding."""
     audio = np.asarray(audio, dtype=np.float64)
     pad = N_FFT // 2
-    padded = np.zeros(audio.shape[:-1] + (audio.shape[-1] + 2 * pad,))
+    padded = np.zeros((*audio.shape[:-1], audio.shape[-1] + 2 * pad))
     padded[..., pad:-pad] = audio
     frames = sliding_window_view(padded, N_FFT, axis=-1)[..., ::HOP, :]  # a view: no copy
     return np.abs(scipy.fft.rfft(frames * _window(), axis=-1)).swapaxes(-1, -2)

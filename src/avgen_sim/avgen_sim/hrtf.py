@@ -86,9 +86,16 @@ class SphericalHead:
         """Digital P(z) (bilinear transform of 1 / (1 + s / 2w0))."""
         return _head_lowpass(self.speed_of_sound / self.radius, sample_rate)
 
-    def render(self, times: np.ndarray, amplitudes: np.ndarray, directions: np.ndarray, length: int,
-               sample_rate: int, lowpass_weights: np.ndarray | None = None,
-               diffraction_lp: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    def render(
+        self,
+        times: np.ndarray,
+        amplitudes: np.ndarray,
+        directions: np.ndarray,
+        length: int,
+        sample_rate: int,
+        lowpass_weights: np.ndarray | None = None,
+        diffraction_lp: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
         """(2, length) impulse response of arrivals (times [s], amplitudes, head-frame directions).
 
         ``lowpass_weights`` w in [0, 1] blend each arrival with a low-passed copy (diffraction

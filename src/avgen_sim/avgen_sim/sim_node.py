@@ -20,7 +20,6 @@ import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -73,8 +72,10 @@ class SimNode(Node):
         obs = self.sim.reset(episode)
         self.publish_scene()
         self.publish(obs)
-        self.get_logger().info(f"episode {episode.episode_id}: {episode.scene_id}, sound {episode.sound_id}, "
-                               f"geodesic {episode.geodesic:.0f} m")
+        self.get_logger().info(
+            f"episode {episode.episode_id}: {episode.scene_id}, sound {episode.sound_id}, "
+            f"geodesic {episode.geodesic:.0f} m"
+        )
 
     def on_reset(self, request: ResetEpisode.Request, response: ResetEpisode.Response):
         try:
@@ -84,8 +85,9 @@ class SimNode(Node):
             if self.sim.running:
                 self.sim.abort("reset requested")
                 self.publish_status()
-            episode = self.sim.episode_for(mode, request.split, request.index, request.seed, request.map_yaml,
-                                           request.sound)
+            episode = self.sim.episode_for(
+                mode, request.split, request.index, request.seed, request.map_yaml, request.sound
+            )
             self.start(episode)
         except AvgenError as exc:
             response.success, response.message = False, str(exc)
@@ -130,10 +132,21 @@ class SimNode(Node):
 
     def publish_status(self) -> None:
         st = self.sim.status
-        msg = EpisodeStatus(episode_id=st.episode_id, scene_id=st.scene_id, sound_id=st.sound_id, state=st.state,
-                            reason=st.reason, step=st.step, max_steps=st.max_steps, collisions=st.collisions,
-                            distance_to_goal=st.distance_to_goal, geodesic_start=st.geodesic_start,
-                            oracle_actions=st.oracle_actions, path_length=st.path_length, actions=st.actions)
+        msg = EpisodeStatus(
+            episode_id=st.episode_id,
+            scene_id=st.scene_id,
+            sound_id=st.sound_id,
+            state=st.state,
+            reason=st.reason,
+            step=st.step,
+            max_steps=st.max_steps,
+            collisions=st.collisions,
+            distance_to_goal=st.distance_to_goal,
+            geodesic_start=st.geodesic_start,
+            oracle_actions=st.oracle_actions,
+            path_length=st.path_length,
+            actions=st.actions,
+        )
         if st.metrics:
             msg.success = float(st.metrics["success"])
             msg.spl, msg.soft_spl, msg.sna = (float(st.metrics[k]) for k in ("spl", "soft_spl", "sna"))
@@ -158,26 +171,26 @@ class SimNode(Node):
 
         goal = to_odom(np.asarray(env.episodes[0].goal))
         pose = self.sim.observation.pose
-        markers = MarkerArray()
-        for i, (ns, xy, colour, kind) in enumerate([("agent", pose[:2], (0.12, 0.47, 0.71), Marker.ARROW),
-                                                     ("goal", goal, (0.84, 0.15, 0.16), Marker.SPHERE)]):
-            m = Marker(ns=ns, id=i, type=kind, action=Marker.ADD)
-            m.header.stamp, m.header.frame_id = t, self.odom_frame
-            m.pose.position.x, m.pose.position.y, m.pose.position.z = float(xy[0]), float(xy[1]), 0.5
-            m.pose.orientation = convert.yaw_quaternion(float(pose[2]) if ns == "agent" else 0.0)
-            m.scale.x, m.scale.y, m.scale.z = (0.6, 0.15, 0.15) if ns == "agent" else (0.4, 0.4, 0.4)
-            m.color.r, m.color.g, m.color.b, m.color.a = (*colour, 0.9)
-            markers.markers.append(m)
+        markers = MarkerArray(
+            markers=[
+                convert.marker(
+                    "agent",
+                    0,
+                    Marker.ARROW,
+                    pose[:2],
+                    float(pose[2]),
+                    (0.6, 0.15, 0.15),
+                    (0.12, 0.47, 0.71),
+                    t,
+                    self.odom_frame,
+                ),
+                convert.marker(
+                    "goal", 1, Marker.SPHERE, goal, 0.0, (0.4, 0.4, 0.4), (0.84, 0.15, 0.16), t, self.odom_frame
+                ),  # for humans only: no node subscribes to the markers
+            ]
+        )
         self.pub_markers.publish(markers)
-        path = Path()
-        path.header.stamp, path.header.frame_id = t, self.odom_frame
-        for p in self.sim.trajectory:
-            ps = PoseStamped()
-            ps.header = path.header
-            ps.pose.position.x, ps.pose.position.y = (float(v) for v in to_odom(p))
-            ps.pose.orientation.w = 1.0
-            path.poses.append(ps)
-        self.pub_traj.publish(path)
+        self.pub_traj.publish(convert.path_msg([to_odom(p) for p in self.sim.trajectory], t, self.odom_frame))
 
 
 def main(argv: list[str] | None = None) -> int:

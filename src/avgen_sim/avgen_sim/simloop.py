@@ -74,8 +74,9 @@ class SimulationLoop:
         self._observation: Observation | None = None
 
     # -- episodes -----------------------------------------------------------------------------
-    def episode_for(self, mode: str, split: str = "", index: int = 0, seed: int = 0, map_yaml: str = "",
-                    sound: str = "") -> Episode:
+    def episode_for(
+        self, mode: str, split: str = "", index: int = 0, seed: int = 0, map_yaml: str = "", sound: str = ""
+    ) -> Episode:
         """The episode a ResetEpisode request describes (clear EpisodeError otherwise)."""
         if mode == "benchmark":
             episodes = load_split(split or "test_unheard")
@@ -90,8 +91,13 @@ class SimulationLoop:
                 if split not in EPISODE_SPLITS:
                     raise EpisodeError(f"unknown split '{split}' (one of {', '.join(EPISODE_SPLITS)})")
                 scene_split, sound_split, _ = EPISODE_SPLITS[split]
-            sampler = EpisodeSampler(self.library, scene_ids(scene_split), sounds.split_ids(sound_split), seed=seed,
-                                     max_steps=self.config.max_steps)
+            sampler = EpisodeSampler(
+                self.library,
+                scene_ids(scene_split),
+                sounds.split_ids(sound_split),
+                seed=seed,
+                max_steps=self.config.max_steps,
+            )
             ep = sampler.sample()
         elif mode == "custom":
             from avgen_sim.world import home_id
@@ -100,7 +106,16 @@ class SimulationLoop:
             pool = [sound] if sound else (self.bank.folder_ids or sounds.split_ids("test"))
             if sound and sound not in self.bank.ids() and sound not in self.bank.folder_ids:
                 raise EpisodeError(f"unknown sound '{sound}' (a sound-bank id, or a file under the sound folder)")
-            sampler = EpisodeSampler(self.library, [scene], pool, seed=seed, max_steps=self.config.max_steps)
+            # A user's map need not be a benchmark home: any reachable goal at least two grid steps away.
+            sampler = EpisodeSampler(
+                self.library,
+                [scene],
+                pool,
+                seed=seed,
+                max_steps=self.config.max_steps,
+                min_geodesic=1.5 * self.config.grid_size,
+                min_ratio=0.0,
+            )
             ep = sampler.sample()
         else:
             raise EpisodeError(f"unknown reset mode '{mode}' (benchmark, random or custom)")
@@ -108,15 +123,31 @@ class SimulationLoop:
 
     def reset(self, episode: Episode) -> Observation:
         if self.env is None:
-            self.env = BatchedNavEnv(self.library, [episode], 1, EnvConfig(observations=("depth", "pose"),
-                                                                          reward=RewardConfig(),
-                                                                          max_steps=self.config.max_steps),
-                                     audio=self.audio, autoreset=False)
+            self.env = BatchedNavEnv(
+                self.library,
+                [episode],
+                1,
+                EnvConfig(observations=("depth", "pose"), reward=RewardConfig(), max_steps=self.config.max_steps),
+                audio=self.audio,
+                autoreset=False,
+            )
         res = self.env.reset_env(0, episode)
         self.stamp = float(np.floor(self.stamp)) + 1.0 if self._observation is not None else 0.0
-        self.status = Status(episode.episode_id, episode.scene_id, episode.sound_id, 0, "", 0,
-                             int(self.env.max_steps[0]), 0, float(self.env.distance[0]),
-                             float(self.env.geodesic_start[0]), int(self.env.oracle_actions[0]), 0.0, {})
+        self.status = Status(
+            episode.episode_id,
+            episode.scene_id,
+            episode.sound_id,
+            0,
+            "",
+            0,
+            int(self.env.max_steps[0]),
+            0,
+            float(self.env.distance[0]),
+            float(self.env.geodesic_start[0]),
+            int(self.env.oracle_actions[0]),
+            0.0,
+            {},
+        )
         g = res.entry.graph
         self.trajectory = [g.positions[res.start_node].copy()]
         return self._observe()
@@ -131,8 +162,9 @@ class SimulationLoop:
         obs = env.observe()
         map_pose = env.map_pose()[0]
         audio = self.audio.heard(0, map_pose[:2], float(map_pose[2]), int(env.steps[0]))
-        self._observation = Observation(self.stamp, obs["depth"][0, ..., 0], audio, obs["pose"][0].astype(np.float64),
-                                        map_pose)
+        self._observation = Observation(
+            self.stamp, obs["depth"][0, ..., 0], audio, obs["pose"][0].astype(np.float64), map_pose
+        )
         return self._observation
 
     @property

@@ -9,8 +9,9 @@ from avgen_sim.geometry import Raster, rasterize
 from avgen_sim.scene import Scene
 
 
-def scene_grid_in_odom(scene: Scene, start_pose: np.ndarray, resolution: float = 0.05,
-                       band: tuple[float, float] = (0.2, 1.5)) -> tuple[np.ndarray, float, np.ndarray, float]:
+def scene_grid_in_odom(
+    scene: Scene, start_pose: np.ndarray, resolution: float = 0.05, band: tuple[float, float] = (0.2, 1.5)
+) -> tuple[np.ndarray, float, np.ndarray, float]:
     """(int8 values 0 / 100, resolution, origin (x, y) in odom, origin yaw in odom): the grid is
     built in the map frame and its origin pose expressed in odom (no resampling)."""
     raster = Raster.covering(scene.bounds, resolution)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import signal
 import subprocess
 
 from avgen_ros2cli.api.packages import MultipleExecutables, PackageNotFound, executable_path
@@ -36,5 +35,6 @@ def main(args: argparse.Namespace) -> int | str:
         try:
             return process.wait()
         except KeyboardInterrupt:
-            # The child got the same SIGINT from the terminal; give it time to shut down cleanly.
-            process.send_signal(signal.SIGINT)
+            # As ros2cli: the child got the same SIGINT (same process group); do not send it a
+            # second one, which would interrupt its clean shutdown. Wait until it has finished.
+            continue

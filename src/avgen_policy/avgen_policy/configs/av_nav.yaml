@@ -11,8 +11,8 @@ presets:
     model: {hidden: 512, map_size: 200}
     ppo: {num_envs: 10, num_steps: 150, updates: 40000}
     train: {val_every: 200, val_episodes: 500, checkpoint_every: 100}
-  cpu:  # the 2-core development machine, run with --nproc 2: 300 updates x 2 x 512 = 307k actions, ~45 min
-    env: {num_scenes: 59, map_crop: 200, map_pool: 1}
+  cpu:  # the 2-core development machine: at most 45 minutes; the wrong-STOP term as av_wan's cpu preset says
+    env: {num_scenes: 59, map_crop: 200, map_pool: 1, max_geodesic: 12.0, wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 200}
     ppo: {num_envs: 8, num_steps: 64, updates: 300}
     train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, max_minutes: 45}

@@ -14,11 +14,15 @@ presets:
     ppo: {num_envs: 5, num_steps: 150, updates: 10000}
     train: {val_every: 100, val_episodes: 500, checkpoint_every: 50}
   cpu:
-    # The 2-core development machine, run with --nproc 2: 400 updates x 2 x 256 = 205k decisions in about 45
-    # minutes, 3 % of the paper's 7.5 M. To learn anything in that budget: a small network, a 64 x 64 map (the
-    # 19.2 m crop max-pooled by 3), training episodes of at most 12 m, and a faster optimiser (lr 7e-4, clip 0.2,
-    # both still decayed linearly). Evaluation uses the fixed benchmark episodes, uncapped.
-    env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 12.0}
+    # The 2-core development machine: at most 45 minutes, about 3 % of the paper's 7.5 M decisions. To learn
+    # anything in that budget: a small network, a 64 x 64 map (the 19.2 m crop max-pooled by 3), training
+    # episodes of at most 12 m, a faster optimiser (lr 7e-4, clip 0.2, both still decayed linearly), and a
+    # denser reward: 1.0 per metre of progress and, at a STOP short of the goal, minus 1.0 per metre still to
+    # go. With the SoundSpaces reward alone (0.25 per metre, nothing for a wrong STOP) every cpu run we made
+    # collapsed within 30 updates to stopping after a few decisions (measured: episodes per update rising
+    # from 4 to 60, SR 0). Evaluation uses the fixed benchmark episodes, uncapped, and reports the metrics only.
+    env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 12.0, distance_reward_scale: 1.0,
+          wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 64}
     ppo: {num_envs: 8, num_steps: 32, updates: 400, lr: 7.0e-4, clip: 0.2}
     train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, max_minutes: 45}

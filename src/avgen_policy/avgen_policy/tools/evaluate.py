@@ -42,13 +42,16 @@ def _slice(args: tuple) -> tuple[list[dict], dict]:
 
 @tool
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="ros2 run avgen_policy evaluate", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="ros2 run avgen_policy evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--checkpoint", required=True, help="checkpoint file, shipped model name, random or oracle")
     p.add_argument("--split", default="test_unheard", choices=sorted(EPISODE_SPLITS), help="benchmark split")
     p.add_argument("--episodes", type=int, help="only the first N episodes")
     p.add_argument("--sounds", metavar="DIR", help="use every sound of this folder (round-robin) instead")
-    p.add_argument("--scene", nargs="+", metavar="MAP", help="map_server YAMLs / scene files instead of the split's scenes")
+    p.add_argument(
+        "--scene", nargs="+", metavar="MAP", help="map_server YAMLs / scene files instead of the split's scenes"
+    )
     p.add_argument("--json", metavar="OUT", help="write the summary and per-episode rows here")
     p.add_argument("--pictures", type=int, default=0, metavar="K", help="draw the trajectories of the first K episodes")
     p.add_argument("--envs", type=int, default=8, help="parallel environments per process (default 8)")
@@ -62,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         _, config, _ = load_policy(agent)  # fail early and clearly on a bad checkpoint
     grid = config.env.grid_size if config is not None else 1.0
     library = SceneLibrary(nav=NavGraphConfig(grid_size=grid))
-    split_scenes, split_sounds, _ = EPISODE_SPLITS[args.split]
+    _split_scenes, split_sounds, _ = EPISODE_SPLITS[args.split]
     if args.scene:
         n = args.episodes or 100
         sound_pool = sounds.split_ids(split_sounds)
@@ -103,8 +106,14 @@ def main(argv: list[str] | None = None) -> int:
         out.write_text(json.dumps(result, indent=1))
         out.with_suffix(".md").write_text(table + "\n")
         if args.pictures:
-            drawn = draw_trajectories(episodes, trajectories, library, out.with_suffix("").parent / "pictures",
-                                      [e.episode_id for e in episodes[: args.pictures]], Path(agent).stem)
+            drawn = draw_trajectories(
+                episodes,
+                trajectories,
+                library,
+                out.with_suffix("").parent / "pictures",
+                [e.episode_id for e in episodes[: args.pictures]],
+                Path(agent).stem,
+            )
             for path in drawn:
                 print(path)
     return 0

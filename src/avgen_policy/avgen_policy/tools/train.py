@@ -40,16 +40,21 @@ def parse_set(items: list[str]) -> dict:
 
 @tool
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="ros2 run avgen_policy train", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="ros2 run avgen_policy train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--config", default="av_gen", help="agent or ablation name, or a YAML file (default av_gen)")
     p.add_argument("--preset", default="cpu", choices=("cpu", "paper"), help="sizes and step counts (default cpu)")
     p.add_argument("--seed", type=int, help="seed of the run (default: the config's train.seed)")
     p.add_argument("--out", help="run folder (default runs/<config>_<preset>_s<seed>)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
     p.add_argument("--nproc", type=int, default=1, help="data-parallel processes (DD-PPO over torch.distributed)")
-    p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="override config values, e.g. ppo.updates=50")
-    p.add_argument("--max-updates", type=int, help="stop after this many updates (the schedules still span the config's)")
+    p.add_argument(
+        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="override config values, e.g. ppo.updates=50"
+    )
+    p.add_argument(
+        "--max-updates", type=int, help="stop after this many updates (the schedules still span the config's)"
+    )
     p.add_argument("--list", action="store_true", help="list the available configs and exit")
     p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     args = p.parse_args(argv)

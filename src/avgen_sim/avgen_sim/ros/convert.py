@@ -10,9 +10,10 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Quaternion
-from nav_msgs.msg import OccupancyGrid, Odometry
+from geometry_msgs.msg import PoseStamped, Quaternion
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from sensor_msgs.msg import CameraInfo, Image
+from visualization_msgs.msg import Marker
 
 from avgen_msgs.msg import AcousticGrid, BinauralAudio
 
@@ -157,3 +158,38 @@ def acoustic_to_msg(
 
 def msg_to_acoustic(msg: AcousticGrid) -> np.ndarray:
     return np.asarray(msg.data, dtype=np.float32).reshape(msg.info.height, msg.info.width)
+
+
+def path_msg(points, time: Time, frame_id: str) -> Path:
+    """nav_msgs/Path through (x, y) points, orientation left identity (RViz draws a line)."""
+    path = Path()
+    path.header.stamp, path.header.frame_id = time, frame_id
+    for x, y in points:
+        ps = PoseStamped()
+        ps.header = path.header
+        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+        ps.pose.orientation.w = 1.0
+        path.poses.append(ps)
+    return path
+
+
+def marker(
+    ns: str,
+    marker_id: int,
+    kind: int,
+    xy,
+    yaw: float,
+    scale: tuple[float, float, float],
+    rgb: tuple[float, float, float],
+    time: Time,
+    frame_id: str,
+    z: float = 0.5,
+) -> Marker:
+    """One visualization_msgs/Marker (ADD) at (x, y, z) with heading ``yaw``."""
+    m = Marker(ns=ns, id=marker_id, type=kind, action=Marker.ADD)
+    m.header.stamp, m.header.frame_id = time, frame_id
+    m.pose.position.x, m.pose.position.y, m.pose.position.z = float(xy[0]), float(xy[1]), z
+    m.pose.orientation = yaw_quaternion(float(yaw))
+    m.scale.x, m.scale.y, m.scale.z = scale
+    m.color.r, m.color.g, m.color.b, m.color.a = (*rgb, 0.9)
+    return m

@@ -1,0 +1,166 @@
+"""Time the closed loop through DDS: all five nodes as processes, as ``stack`` runs them.
+
+  ros2 run avgen_bringup benchmark --checkpoint av_wan --episodes 4
+
+Prints JSON: ``loop_steps_per_second`` (steady state, low-level steps per wall second between
+consecutive steps), ``episode_steps_per_second`` (steps / episode wall time, resets included),
+``p99_latency_ms`` (from the last observation message of a step to the action that answers it,
+as ``observation_to_action``) and ``stages`` (count, mean, p50, p99, max per stage of the loop, see
+:mod:`avgen_bringup.timing`). An observer records when each message arrives; it subscribes
+without deserialising (the stamp is read from the CDR header), so it adds little load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import platform
+import struct
+import sys
+import time
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from nav_msgs.msg import OccupancyGrid, Odometry
+from sensor_msgs.msg import Image
+
+from avgen_bringup.episodes import EpisodeClient
+from avgen_bringup.stack import expected_topics, node_specs, parse_overrides
+from avgen_bringup.supervisor import Supervisor
+from avgen_bringup.timing import STAGES, stage_latencies, steps_per_second
+from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, Waypoint
+from avgen_policy.checkpoint import load
+from avgen_sim.cli import tool
+from avgen_sim.episodes import EPISODE_SPLITS
+from avgen_sim.errors import AvgenError
+from avgen_sim.ros import qos
+
+TOPICS = {
+    "/avgen/audio": (BinauralAudio, qos.SENSOR),
+    "/camera/depth/image_raw": (Image, qos.SENSOR),
+    "/odom": (Odometry, qos.SENSOR),
+    "/avgen/occupancy": (OccupancyGrid, qos.MAP),
+    "/avgen/acoustic_map": (AcousticGrid, qos.MAP),
+    "/avgen/decision_request": (DecisionRequest, qos.COMMAND),
+    "/avgen/waypoint": (Waypoint, qos.COMMAND),
+    "/avgen/action": (DiscreteAction, qos.COMMAND),
+}
+
+
+def header_stamp(raw: bytes) -> float:
+    """The header stamp of a serialised message whose first field is std_msgs/Header: after the
+    4-byte CDR encapsulation, int32 sec and uint32 nanosec (little or big endian per the
+    encapsulation's second byte)."""
+    if len(raw) < 12:
+        raise ValueError(f"serialised message too short for a header ({len(raw)} bytes)")
+    endian = "<" if raw[1] & 1 else ">"
+    sec, nanosec = struct.unpack_from(endian + "iI", raw, 4)
+    return round(sec + nanosec * 1e-9, 6)
+
+
+class Observer:
+    """First arrival time of each (topic, stamp)."""
+
+    def __init__(self, client: EpisodeClient) -> None:
+        self.arrivals: dict[str, dict[float, float]] = {t: {} for t in TOPICS}
+        self.recording = False
+        for topic, (msg_type, profile) in TOPICS.items():
+            client.node.create_subscription(msg_type, topic, self._callback(topic), profile, raw=True)
+
+    def _callback(self, topic: str):
+        seen = self.arrivals[topic]
+
+        def on_message(raw: bytes) -> None:
+            now = time.perf_counter()
+            if self.recording:
+                seen.setdefault(header_stamp(raw), now)
+
+        return on_message
+
+
+@tool
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="ros2 run avgen_bringup benchmark",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--checkpoint", default="av_gen", help="checkpoint file or shipped model (default av_gen)")
+    p.add_argument("--episodes", type=int, default=4, help="episodes to time (default 4)")
+    p.add_argument("--split", default="test_unheard", choices=sorted(EPISODE_SPLITS))
+    p.add_argument("--start", type=int, default=0, help="index of the first episode (default 0)")
+    p.add_argument("--max-steps", type=int, default=200, help="step limit per episode (default 200)")
+    p.add_argument("--out", help="folder for the node logs (default runs/benchmark-<time>)")
+    p.add_argument(
+        "--param", action="append", default=[], metavar="NODE:NAME=VALUE", help="override a node parameter (repeatable)"
+    )
+    p.add_argument("--json", help="also write the JSON here")
+    args = p.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(message)s")
+    if args.episodes < 1:
+        raise AvgenError("--episodes must be at least 1")
+    overrides = parse_overrides([*args.param, f"sim_node:sim.max_steps={args.max_steps}"])
+    _, config = load(args.checkpoint)
+    waypoints = config.agent != "av_nav"
+    out = Path(args.out or f"runs/benchmark-{time.strftime('%Y%m%d-%H%M%S')}")
+    config_dir = Path(get_package_share_directory("avgen_bringup")) / "config"
+    supervisor = Supervisor(node_specs(args.checkpoint, config_dir, waypoints, overrides), out / "logs")
+    client = None
+    try:
+        supervisor.start()
+        client = EpisodeClient("avgen_benchmark")
+        observer = Observer(client)
+        missing = client.wait_for_graph(expected_topics(waypoints), 90.0, supervisor.poll)
+        if missing:
+            raise AvgenError(f"the graph did not come up: missing {', '.join(missing)} (see {out / 'logs'})")
+        observer.recording = True
+        steps, wall, rows = 0, 0.0, []
+        for i in range(args.episodes):
+            r = client.run_episode(args.split, args.start + i, 300.0, supervisor.poll)
+            steps += r.num_actions
+            wall += r.wall_s
+            rows.append(
+                {"episode_id": r.episode_id, "steps": r.num_actions, "wall_s": round(r.wall_s, 3), "reason": r.reason}
+            )
+            print(f"episode {r.episode_id}: {r.num_actions} steps in {r.wall_s:.2f} s ({r.reason})", file=sys.stderr)
+        observer.recording = False
+    finally:
+        if client is not None:
+            client.close()
+        supervisor.stop()
+    # An observation is complete when its last message arrived.
+    obs = {}
+    for topic in ("/avgen/audio", "/camera/depth/image_raw", "/odom"):
+        for t, a in observer.arrivals[topic].items():
+            obs[t] = max(obs.get(t, a), a)
+    stages = stage_latencies(observer.arrivals)
+    if not waypoints:
+        for name in ("maps_to_decision_request", "decision_request_to_waypoint", "waypoint_to_action"):
+            stages.pop(name, None)
+    result = {
+        "benchmark": "closed_loop_dds",
+        "agent": config.agent,
+        "checkpoint": str(args.checkpoint),
+        "nodes": list(supervisor.procs),
+        "episodes": rows,
+        "steps": steps,
+        "loop_steps_per_second": round(steps_per_second(obs), 2),
+        "episode_steps_per_second": round(steps / wall, 2) if wall > 0 else 0.0,
+        "p99_latency_ms": stages["observation_to_action"].get("p99_ms"),
+        "p50_latency_ms": stages["observation_to_action"].get("p50_ms"),
+        "stages": stages,
+        "stage_definitions": {k: {"from": list(v[0]), "to": v[1]} for k, v in STAGES.items() if k in stages},
+        "restarts": supervisor.events,
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+    }
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

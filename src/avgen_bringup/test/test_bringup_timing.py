@@ -1,0 +1,75 @@
+"""The ROS-free parts of bringup: loop timing, exit-status decoding, parameter overrides."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Header
+
+from avgen_bringup.benchmark import header_stamp
+from avgen_bringup.stack import parse_overrides
+from avgen_bringup.supervisor import describe_exit
+from avgen_bringup.timing import stage_latencies, steps_per_second
+from avgen_msgs.msg import DiscreteAction
+from avgen_sim.errors import AvgenError
+
+
+def test_stage_latency_starts_at_the_last_input() -> None:
+    arrivals = {
+        "/avgen/audio": {0.0: 10.000, 1.0: 11.000},
+        "/camera/depth/image_raw": {0.0: 10.002, 1.0: 11.001},
+        "/odom": {0.0: 10.001, 1.0: 11.003},
+        "/avgen/action": {0.0: 10.030, 1.0: 11.013},
+    }
+    s = stage_latencies(arrivals)
+    o2a = s["observation_to_action"]
+    assert o2a["count"] == 2
+    assert o2a["max_ms"] == pytest.approx(28.0)  # 10.030 - max(10.000, 10.002, 10.001)
+    assert o2a["p50_ms"] == pytest.approx(19.0)  # (28 + 10) / 2
+    nxt = s["action_to_next_observation"]
+    assert nxt["count"] == 1 and nxt["max_ms"] == pytest.approx(970.0)  # audio(1.0) - action(0.0)
+    assert s["decision_request_to_waypoint"] == {"count": 0}
+
+
+def test_steps_per_second_leaves_out_resets() -> None:
+    # steps 0, 1, 2 of one episode 0.1 s apart, then a reset to stamp 10 after a long pause
+    obs = {0.0: 1.0, 1.0: 1.1, 2.0: 1.2, 10.0: 9.0, 11.0: 9.1}
+    assert steps_per_second(obs) == pytest.approx(10.0)
+    assert steps_per_second({}) == 0.0
+
+
+def test_header_stamp_read_from_the_serialised_message() -> None:
+    msg = DiscreteAction(header=Header(frame_id="base_link"), action=1)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 1234, 500_000_000
+    assert header_stamp(serialize_message(msg)) == 1234.5
+    big_endian = b"\x00\x00\x00\x00" + struct.pack(">iI", 7, 0)
+    assert header_stamp(big_endian) == 7.0
+    with pytest.raises(ValueError, match="too short"):
+        header_stamp(b"\x00\x01")
+
+
+@pytest.mark.parametrize(
+    ("code", "text"),
+    [
+        (-9, "killed by signal SIGKILL"),
+        (247, "killed by signal SIGKILL (exit status 247)"),  # ros2 run: sys.exit(-9)
+        (137, "killed by signal SIGKILL (exit status 137)"),  # a shell: 128 + 9
+        (1, "exited with code 1"),
+        (0, "exited with code 0"),
+    ],
+)
+def test_exit_status_names_the_signal(code: int, text: str) -> None:
+    assert describe_exit(code) == text
+
+
+def test_param_overrides() -> None:
+    assert parse_overrides(["sim_node:sim.max_steps=50", "policy_node:seed=3"]) == {
+        "sim_node": {"sim.max_steps": "50"},
+        "policy_node": {"seed": "3"},
+    }
+    with pytest.raises(AvgenError, match="expected NODE:NAME=VALUE"):
+        parse_overrides(["sim_node.max_steps=5"])
+    with pytest.raises(AvgenError, match="unknown node 'planner'"):
+        parse_overrides(["planner:x=1"])

@@ -1,0 +1,125 @@
+"""train / evaluate on bad input: a clear one-line error naming what is wrong, a non-zero exit,
+no traceback, and nothing started or overwritten."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from avgen_policy import checkpoint
+from avgen_policy.builders import build_policy
+from avgen_policy.config import load_config
+
+
+def run(tool: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", f"avgen_policy.tools.{tool}", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def assert_clear_failure(r: subprocess.CompletedProcess, *needles: str) -> None:
+    assert r.returncode != 0, r.stdout
+    assert "Traceback" not in r.stderr, r.stderr
+    for needle in needles:
+        assert needle in r.stderr, r.stderr
+
+
+@pytest.fixture(scope="module")
+def av_wan_run(tmp_path_factory) -> Path:
+    """A run folder holding an AV-WaN last.pt."""
+    out = tmp_path_factory.mktemp("run")
+    cfg = load_config("av_wan", "cpu")
+    checkpoint.save(out / "last.pt", checkpoint.model_payload(build_policy(cfg), cfg))
+    return out
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--set", "ppo.lrr=0.1"], "unknown key 'ppo.lrr'"),
+        (["--set", "ppo.num_envs=four"], "ppo.num_envs: expected an integer"),
+        (["--set", "ppo.lr"], "--set expects key=value"),
+        (["--config", "av_gem"], "unknown config 'av_gem'"),
+    ],
+)
+def test_train_rejects_bad_config(args: list[str], needle: str, tmp_path: Path) -> None:
+    r = run("train", "--config", "av_gen", *args, "--out", str(tmp_path / "o"))
+    assert_clear_failure(r, needle)
+    assert not (tmp_path / "o" / "train.csv").exists()
+
+
+def test_train_rejects_a_yaml_with_an_unknown_key(tmp_path: Path) -> None:
+    mine = tmp_path / "mine.yaml"
+    mine.write_text("inherits: av_wan\nagent: av_wan\nbase: {ppo: {clipp: 0.3}}\n")
+    assert_clear_failure(run("train", "--config", str(mine), "--out", str(tmp_path / "o")), "clipp")
+
+
+def test_train_resume_refuses_a_run_of_another_agent(av_wan_run: Path) -> None:
+    r = run("train", "--config", "av_gen", "--resume", "--out", str(av_wan_run))
+    assert_clear_failure(r, "a av_wan checkpoint, but a av_gen one is needed")
+
+
+def test_train_refuses_to_overwrite_a_run(av_wan_run: Path) -> None:
+    before = (av_wan_run / "last.pt").read_bytes()
+    assert_clear_failure(run("train", "--config", "av_wan", "--out", str(av_wan_run)), "--resume")
+    assert (av_wan_run / "last.pt").read_bytes() == before
+
+
+def test_train_resume_without_a_run(tmp_path: Path) -> None:
+    assert_clear_failure(run("train", "--config", "av_wan", "--resume", "--out", str(tmp_path)), "nothing to resume")
+
+
+@pytest.mark.parametrize("kind", ["missing", "corrupt", "not_ours"])
+def test_evaluate_rejects_bad_checkpoints(kind: str, tmp_path: Path) -> None:
+    path = tmp_path / "model.pt"
+    if kind == "corrupt":
+        path.write_bytes(b"\x80\x02 definitely not a torch file")
+    elif kind == "not_ours":
+        import torch
+
+        torch.save({"weights": torch.zeros(2)}, path)
+    r = run(
+        "evaluate",
+        "--checkpoint",
+        str(path),
+        "--split",
+        "test_unheard",
+        "--episodes",
+        "2",
+        "--json",
+        str(tmp_path / "r.json"),
+    )
+    assert_clear_failure(r, "model.pt")
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_evaluate_rejects_an_empty_sound_folder(av_wan_run: Path, tmp_path: Path) -> None:
+    empty = tmp_path / "sounds"
+    empty.mkdir()
+    (empty / "notes.txt").write_text("no audio here")
+    r = run("evaluate", "--checkpoint", str(av_wan_run / "last.pt"), "--sounds", str(empty), "--episodes", "2")
+    assert_clear_failure(r, str(empty))
+
+
+def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
+    r = run(
+        "evaluate",
+        "--checkpoint",
+        "oracle",
+        "--split",
+        "test_unheard",
+        "--episodes",
+        "3",
+        "--json",
+        str(tmp_path / "oracle.json"),
+    )
+    assert r.returncode == 0, r.stderr
+    result = json.loads((tmp_path / "oracle.json").read_text())
+    assert result["sr"]["mean"] == 1.0 and len(result["rows"]) == 3
+    lo, hi = result["sr"]["ci95"]
+    assert 0.0 < lo < 1.0 and hi == 1.0
+    assert "| oracle | test_unheard | 3 |" in r.stdout

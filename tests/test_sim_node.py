@@ -1,0 +1,128 @@
+"""sim_node over DDS: ResetEpisode in its three modes, stamped observations, actions applied only
+when they answer the current step, re-publication after silence, bad requests answered without
+a crash."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from nav_msgs.msg import Odometry
+from rosgraph import NodeProcess, Probe
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import CameraInfo, Image
+
+from avgen_msgs.msg import BinauralAudio, DiscreteAction, EpisodeStatus
+from avgen_msgs.srv import ResetEpisode
+from avgen_sim.episodes import load_split
+from avgen_sim.ros import convert, qos
+
+pytestmark = pytest.mark.dds
+MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
+
+
+@pytest.fixture
+def sim(tmp_path):
+    node = NodeProcess("avgen_sim", "sim_node", "-p", "republish_after:=0.5", log_dir=tmp_path)
+    probe = Probe("driver")
+    got: dict[str, list] = {"audio": [], "depth": [], "info": [], "odom": [], "status": [], "clock": []}
+    n = probe.node
+    n.create_subscription(BinauralAudio, "/avgen/audio", got["audio"].append, qos.SENSOR)
+    n.create_subscription(Image, "/camera/depth/image_raw", got["depth"].append, qos.SENSOR)
+    n.create_subscription(CameraInfo, "/camera/depth/camera_info", got["info"].append, qos.SENSOR)
+    n.create_subscription(Odometry, "/odom", got["odom"].append, qos.SENSOR)
+    n.create_subscription(EpisodeStatus, "/avgen/episode", got["status"].append, qos.COMMAND)
+    n.create_subscription(Clock, "/clock", got["clock"].append, qos.CLOCK)
+    action = n.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
+    client = n.create_client(ResetEpisode, "/avgen/reset_episode")
+    assert probe.spin_until(client.service_is_ready, 60.0), node.log()
+    probe.wait_for_subscribers(action)
+    yield probe, node, got, action, client
+    probe.close()
+    assert node.stop() == 0, node.log()
+
+
+def reset(probe: Probe, client, **fields) -> ResetEpisode.Response:
+    future = client.call_async(ResetEpisode.Request(**fields))
+    assert probe.spin_until(future.done, 30.0)
+    return future.result()
+
+
+def stamps(msgs) -> set[float]:
+    return {convert.seconds(m.header.stamp) for m in msgs}
+
+
+def test_benchmark_episode_steps_on_current_actions_only(sim) -> None:
+    probe, node, got, action, client = sim
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="test_unheard", index=5)
+    assert r.success, r.message
+    assert r.episode_id == load_split("test_unheard")[5].episode_id and r.max_steps == 500
+    assert probe.spin_until(lambda: got["audio"] and got["depth"] and got["odom"] and got["info"], 30.0)
+    t0 = convert.seconds(got["audio"][-1].header.stamp)
+    audio = convert.msg_to_audio(got["audio"][-1], 16000)
+    assert audio.shape == (2, 16000)
+    assert got["depth"][-1].encoding == "32FC1" and got["depth"][-1].height == 128
+    odom = got["odom"][-1]
+    assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_link")
+    assert odom.pose.pose.position.x == 0.0 and odom.pose.pose.position.y == 0.0  # the start is the odom origin
+
+    def send(stamp: float, value: int) -> None:
+        msg = DiscreteAction(action=value)
+        msg.header.stamp, msg.header.frame_id = convert.stamp(stamp), "base_link"
+        action.publish(msg)
+
+    send(t0 + 5.0, DiscreteAction.TURN_LEFT)  # from the future: ignored
+    send(t0 - 1.0, DiscreteAction.TURN_LEFT)  # stale: ignored
+    send(t0, DiscreteAction.TURN_LEFT)  # answers step t0: applied
+    assert probe.spin_until(lambda: t0 + 1.0 in stamps(got["audio"]) and t0 + 1.0 in stamps(got["odom"]), 30.0)
+    running = [s for s in got["status"] if s.episode_id == r.episode_id]
+    assert probe.spin_until(lambda: any(s.step == 1 for s in got["status"]), 10.0)
+    assert all(s.step <= 1 for s in running), "a stale or future action was applied"
+    assert t0 + 2.0 not in stamps(got["audio"])
+    # silence: the sim re-publishes the current step (same stamp) instead of waiting forever
+    n_before = sum(1 for m in got["odom"] if convert.seconds(m.header.stamp) == t0 + 1.0)
+    assert probe.spin_until(
+        lambda: sum(1 for m in got["odom"] if convert.seconds(m.header.stamp) == t0 + 1.0) > n_before, 10.0
+    )
+    assert got["clock"] and max(convert.seconds(c.clock) for c in got["clock"]) == t0 + 1.0
+
+    send(t0 + 1.0, DiscreteAction.STOP)
+    assert probe.spin_until(
+        lambda: any(s.state != EpisodeStatus.STATE_RUNNING and s.episode_id == r.episode_id for s in got["status"]),
+        30.0,
+    )
+    final = [s for s in got["status"] if s.state != EpisodeStatus.STATE_RUNNING][-1]
+    assert final.reason in ("wrong_stop", "success") and final.step == 2
+    assert list(final.actions) == [DiscreteAction.TURN_LEFT, DiscreteAction.STOP]
+    assert 0.0 <= final.spl <= 1.0 and final.distance_to_goal > 0
+
+
+def test_bad_requests_are_answered_and_the_node_lives(sim) -> None:
+    probe, node, got, action, client = sim
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="test_unheard", index=10**6)
+    assert not r.success and "test_unheard has episodes 0.." in r.message
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="nonsense", index=0)
+    assert not r.success and "nonsense" in r.message
+    r = reset(probe, client, mode=7)
+    assert not r.success and "mode" in r.message
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_CUSTOM, map_yaml="/no/such/map.yaml")
+    assert not r.success and "/no/such/map.yaml" in r.message
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_CUSTOM, seed=3, sound="no_such_sound")
+    assert not r.success and "no_such_sound" in r.message
+    assert node.alive()
+    bad = DiscreteAction(action=9)
+    action.publish(bad)  # no episode running and out of range: dropped with a warning
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_RANDOM, seed=4)
+    assert r.success, r.message
+    assert r.episode_id.startswith("train/")
+    assert node.alive(), node.log()
+
+
+@pytest.mark.skipif(not (MAPS / "tb3_sandbox.yaml").exists(), reason="the shared Nav2 maps are not here")
+def test_custom_episode_in_a_nav2_map(sim) -> None:
+    probe, node, got, action, client = sim
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_CUSTOM, map_yaml=str(MAPS / "tb3_sandbox.yaml"), seed=1)
+    assert r.success, r.message
+    assert probe.spin_until(lambda: any(s.episode_id == r.episode_id for s in got["status"]), 30.0)
+    status = [s for s in got["status"] if s.episode_id == r.episode_id][-1]
+    assert "tb3_sandbox" in status.scene_id and status.geodesic_start > 0
