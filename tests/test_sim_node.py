@@ -53,7 +53,7 @@ def stamps(msgs) -> set[float]:
 
 
 def test_benchmark_episode_steps_on_current_actions_only(sim) -> None:
-    probe, node, got, action, client = sim
+    probe, _node, got, action, client = sim
     r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="test_unheard", index=5)
     assert r.success, r.message
     assert r.episode_id == load_split("test_unheard")[5].episode_id and r.max_steps == 500
@@ -98,7 +98,7 @@ def test_benchmark_episode_steps_on_current_actions_only(sim) -> None:
 
 
 def test_bad_requests_are_answered_and_the_node_lives(sim) -> None:
-    probe, node, got, action, client = sim
+    probe, node, _got, action, client = sim
     r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="test_unheard", index=10**6)
     assert not r.success and "test_unheard has episodes 0.." in r.message
     r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="nonsense", index=0)
@@ -120,7 +120,7 @@ def test_bad_requests_are_answered_and_the_node_lives(sim) -> None:
 
 @pytest.mark.skipif(not (MAPS / "tb3_sandbox.yaml").exists(), reason="the shared Nav2 maps are not here")
 def test_custom_episode_in_a_nav2_map(sim) -> None:
-    probe, node, got, action, client = sim
+    probe, _node, got, _action, client = sim
     r = reset(probe, client, mode=ResetEpisode.Request.MODE_CUSTOM, map_yaml=str(MAPS / "tb3_sandbox.yaml"), seed=1)
     assert r.success, r.message
     assert probe.spin_until(lambda: any(s.episode_id == r.episode_id for s in got["status"]), 30.0)

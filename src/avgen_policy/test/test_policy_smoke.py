@@ -61,7 +61,7 @@ def test_smoke_training_learns(easy_episodes, tmp_path: Path) -> None:
     trainer = Trainer(cfg, tmp_path / "run", progress=False, episodes=episodes)
     trainer.run()
 
-    rows = list(csv.DictReader(open(tmp_path / "run" / "train.csv")))
+    rows = list(csv.DictReader((tmp_path / "run" / "train.csv").read_text().splitlines()))
     assert len(rows) == UPDATES
     afso = [float(r["afso_loss"]) for r in rows]
     assert np.mean(afso[-10:]) < np.mean(afso[:10]) - 0.5, (afso[:10], afso[-10:])
