@@ -2,7 +2,7 @@
 SHELL := /bin/bash
 RUN := tools/run
 
-.PHONY: help setup build test lint format clean
+.PHONY: help setup build test test-slow demo benchmark lint format clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -21,6 +21,19 @@ format: setup ## apply ruff's formatter and safe fixes
 
 test: lint ## lint + the whole fast pytest suite against the built workspace
 	@$(RUN) python -m pytest
+
+test-slow: setup ## the slow tests only (long training and benchmark checks)
+	@$(RUN) python -m pytest --run-slow -m slow
+
+demo: setup ## the five-node ROS stack on 5 test episodes with unheard sounds (shipped av_gen); pictures in runs/demo
+	@$(RUN) ros2 run avgen_bringup stack --episodes 5 --split test_unheard --checkpoint av_gen --out runs/demo
+
+benchmark: setup ## every benchmark, JSON into runs/benchmarks/ (simulator, training throughput, closed loop)
+	@mkdir -p runs/benchmarks
+	@$(RUN) ros2 run avgen_sim benchmark > runs/benchmarks/sim.json && cat runs/benchmarks/sim.json
+	@$(RUN) ros2 run avgen_policy benchmark > runs/benchmarks/policy.json && cat runs/benchmarks/policy.json
+	@$(RUN) ros2 run avgen_bringup benchmark --checkpoint av_wan --json runs/benchmarks/loop.json > /dev/null
+	@cat runs/benchmarks/loop.json
 
 clean: ## remove build outputs (keeps .venv)
 	rm -rf build install log .pytest_cache

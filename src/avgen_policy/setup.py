@@ -20,6 +20,7 @@ setup(
     entry_points={
         "console_scripts": [
             "benchmark = avgen_policy.tools.benchmark:main",
+            "ship_model = avgen_policy.tools.ship_model:main",
             "evaluate = avgen_policy.tools.evaluate:main",
             "policy_node = avgen_policy.policy_node:main",
             "train = avgen_policy.tools.train:main",

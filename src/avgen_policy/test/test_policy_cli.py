@@ -123,3 +123,21 @@ def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
     lo, hi = result["sr"]["ci95"]
     assert 0.0 < lo < 1.0 and hi == 1.0
     assert "| oracle | test_unheard | 3 |" in r.stdout
+
+
+def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) -> None:
+    (av_wan_run / "command.txt").write_text("ros2 run avgen_policy train --config av_wan --out somewhere\n")
+    r = run("ship_model", "--run", str(av_wan_run), "--name", "tiny", "--episodes", "2", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    import torch
+
+    data = torch.load(tmp_path / "tiny.pt", weights_only=True)
+    assert set(data) >= {"agent", "config", "model", "provenance"} and "optimizer" not in data
+    card = json.loads((tmp_path / "tiny.json").read_text())
+    assert card["agent"] == "av_wan" and card["config"]["name"] == "av_wan"
+    for split in ("test_unheard", "test_heard"):
+        m = card["evaluation"][split]
+        assert m["episodes"] == 2 and 0.0 <= m["sr"]["ci95"][0] <= m["sr"]["mean"] <= m["sr"]["ci95"][1]
+    assert card["commands"][0] == "ros2 run avgen_policy train --config av_wan --out somewhere"
+    assert "| test_unheard | 2 |" in (tmp_path / "tiny.md").read_text()
+    assert_clear_failure(run("ship_model", "--run", str(tmp_path / "nothing"), "--name", "x"), "no best.pt or last.pt")

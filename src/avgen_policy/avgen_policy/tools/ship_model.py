@@ -1,0 +1,183 @@
+"""Turn a finished training run into a shipped model with its model card.
+
+  ros2 run avgen_policy ship_model --run runs/av_gen_cpu_s0 --name av_gen --episodes 200 --nproc 2
+
+Takes the run's best.pt (best SPL on val_unheard; last.pt if validation never improved), keeps
+the weights and the config (no optimiser or RNG state: a small file), evaluates it with
+``evaluate`` on the first N episodes of test_unheard and test_heard, and writes into the model
+folder (default: avgen_policy/models/ of the source tree):
+  <name>.pt    weights + config + provenance (loads with torch.load(weights_only=True))
+  <name>.json  the model card: config, seed, source run, wall time, decisions, metrics with 95 % CIs
+  <name>.md    the same for humans, with the commands that reproduce every number
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from avgen_policy import checkpoint
+from avgen_policy.tools import evaluate as evaluate_tool
+from avgen_sim.cli import tool
+from avgen_sim.config import to_dict
+from avgen_sim.errors import AvgenError
+
+SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
+SPLITS = ("test_unheard", "test_heard")
+
+
+def pick_checkpoint(run: Path) -> Path:
+    for name in ("best.pt", "last.pt"):
+        if (run / name).exists():
+            return run / name
+    raise AvgenError(f"{run}: no best.pt or last.pt (is this a training run folder?)")
+
+
+def shipped_payload(data: dict, source: Path) -> dict:
+    """Weights, config and provenance only: what inference needs, and where it came from."""
+    return {
+        "agent": data["agent"],
+        "config": data["config"],
+        "model": data["model"],
+        "provenance": {
+            "source": str(source),
+            "update": int(data.get("update", 0)),
+            "decisions": int(data.get("decisions", 0)),
+            "episodes": int(data.get("episodes", 0)),
+            "wall_time_s": float(data.get("elapsed_s", 0.0)),
+            "seed": int(data.get("seed", 0)),
+            "git": str(data.get("git", "")),
+            "best_val_spl": float(data.get("best_spl", -1.0)),
+        },
+    }
+
+
+def train_commands(run: Path, name: str, preset: str, seed: int) -> list[str]:
+    """The commands that started (and resumed) the run, as the trainer recorded them."""
+    recorded = run / "command.txt"
+    if recorded.exists():
+        return [line for line in recorded.read_text().splitlines() if line.strip()]
+    return [f"ros2 run avgen_policy train --config {name} --preset {preset} --seed {seed} --out {run}"]
+
+
+def last_row(path: Path) -> dict:
+    if not path.exists():
+        return {}
+    rows = list(csv.DictReader(path.read_text().splitlines()))
+    return rows[-1] if rows else {}
+
+
+def markdown(card: dict) -> str:
+    p, cfg = card["provenance"], card["config"]
+    lines = [
+        f"# Model card: {card['name']}",
+        "",
+        f"{card['agent']} trained with the `{card['preset']}` preset of `{cfg['name']}`, seed {p['seed']}, "
+        f"on this repository at git {p['git'] or '(unknown)'}.",
+        "",
+        f"- training: {p['update']} PPO updates, {p['decisions']:,} decisions, {p['episodes']:,} episodes, "
+        f"{p['wall_time_s'] / 60:.1f} min wall ({card['training_machine']})",
+        f"- checkpoint: update {p['update']} of `{p['source']}` (best SPL on val_unheard: {p['best_val_spl']:.3f})",
+        f"- network: hidden {cfg['model']['hidden']}, map {cfg['model']['map_size']} x {cfg['model']['map_size']}; "
+        f"AFSO {'on' if cfg['afso']['enabled'] else 'off'}, mix-up {'on' if cfg['augment']['mixup'] else 'off'}, "
+        f"reverse {'on' if cfg['augment']['reverse'] else 'off'}",
+        f"- reward: success {cfg['env']['success_reward']}, {cfg['env']['distance_reward_scale']} per metre, slack "
+        f"{cfg['env']['slack_reward']}, wrong STOP {cfg['env']['wrong_stop_reward']} - "
+        f"{cfg['env']['wrong_stop_distance_scale']} per metre left",
+        "",
+        "| split | episodes | SR % | SPL % | SNA % | distance to goal m |",
+        "|---|---|---|---|---|---|",
+    ]
+    for split, m in card["evaluation"].items():
+
+        def cell(key: str, scale: float = 100.0, digits: int = 1, m: dict = m) -> str:
+            lo, hi = m[key]["ci95"]
+            return f"{m[key]['mean'] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
+
+        lines.append(
+            f"| {split} | {m['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} | "
+            f"{cell('distance_to_goal', 1.0, 2)} |"
+        )
+    lines += ["", "95 % intervals: Wilson for SR, bootstrap for the others.", "", "Reproduce:", "", "```bash"]
+    lines += card["commands"] + ["```", ""]
+    return "\n".join(lines)
+
+
+@tool
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="ros2 run avgen_policy ship_model",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--run", required=True, type=Path, help="training run folder (holds best.pt / last.pt)")
+    p.add_argument("--name", required=True, help="model name, e.g. av_gen")
+    p.add_argument("--episodes", type=int, default=200, help="first N episodes of each test split (default 200)")
+    p.add_argument("--nproc", type=int, default=1, help="evaluation processes")
+    p.add_argument("--out", type=Path, default=SOURCE_MODELS, help=f"model folder (default {SOURCE_MODELS})")
+    args = p.parse_args(argv)
+    if not args.name.isidentifier():
+        raise AvgenError(f"--name must be a plain identifier such as av_gen, got {args.name!r}")
+    source = pick_checkpoint(args.run)
+    data, config = checkpoint.load(source)
+    payload = shipped_payload(data, source)
+    args.out.mkdir(parents=True, exist_ok=True)
+    model_path = checkpoint.save(args.out / f"{args.name}.pt", payload)
+    evaluation = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for split in SPLITS:
+            out = Path(tmp) / f"{split}.json"
+            rc = evaluate_tool.main(
+                [
+                    "--checkpoint",
+                    str(model_path),
+                    "--split",
+                    split,
+                    "--episodes",
+                    str(args.episodes),
+                    "--nproc",
+                    str(args.nproc),
+                    "--json",
+                    str(out),
+                ]
+            )
+            if rc:
+                raise AvgenError(f"evaluating {model_path} on {split} failed (exit {rc})")
+            result = json.loads(out.read_text())
+            evaluation[split] = {k: result[k] for k in ("episodes", "sr", "spl", "sna", "soft_spl", "distance_to_goal")}
+    preset = "cpu" if config.model.hidden <= 128 else "paper"
+    card = {
+        "name": args.name,
+        "agent": config.agent,
+        "preset": preset,
+        "file": model_path.name,
+        "provenance": payload["provenance"],
+        "training_machine": "2-core CPU development machine, no GPU",
+        "last_train_row": last_row(args.run / "train.csv"),
+        "last_val_row": last_row(args.run / "val.csv"),
+        "evaluation": evaluation,
+        "config": to_dict(config),
+        "commands": [
+            *train_commands(args.run, config.name, preset, payload["provenance"]["seed"]),
+            f"ros2 run avgen_policy ship_model --run {args.run} --name {args.name} --episodes {args.episodes}",
+            *(
+                f"ros2 run avgen_policy evaluate --checkpoint {args.name} --split {s} --episodes {args.episodes} "
+                f"--json results/{args.name}_{s}.json"
+                for s in SPLITS
+            ),
+        ],
+        "shipped_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    (args.out / f"{args.name}.json").write_text(json.dumps(card, indent=1) + "\n")
+    (args.out / f"{args.name}.md").write_text(markdown(card))
+    print(markdown(card))
+    print(f"wrote {model_path}, {args.out / f'{args.name}.json'}, {args.out / f'{args.name}.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
