@@ -6,6 +6,7 @@ nodes turn it into a rate-limited warning and drop the message.
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -33,6 +34,12 @@ def yaw_quaternion(yaw: float) -> Quaternion:
 
 def quaternion_yaw(q: Quaternion) -> float:
     return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+
+def _array(typecode: str, values: np.ndarray) -> array.array:
+    """A numeric sequence field's value: rclpy takes an array.array as is, but checks a NumPy
+    array element by element (measured: 27 ms for a 400 x 400 occupancy grid, 0.13 ms this way)."""
+    return array.array(typecode, np.ascontiguousarray(values).tobytes())
 
 
 # -- depth ---------------------------------------------------------------------------------------
@@ -83,7 +90,7 @@ def audio_to_msg(audio: np.ndarray, sample_rate: int, time: Time, frame_id: str)
     audio = np.ascontiguousarray(audio, dtype=np.float32)
     msg = BinauralAudio(sample_rate=int(sample_rate), channels=audio.shape[0], samples_per_channel=audio.shape[1])
     msg.header.stamp, msg.header.frame_id = time, frame_id
-    msg.data = audio.ravel()
+    msg.data = _array("f", audio)
     return msg
 
 
@@ -134,7 +141,7 @@ def occupancy_to_msg(
     msg.info.height, msg.info.width = int(values.shape[0]), int(values.shape[1])
     msg.info.origin.position.x, msg.info.origin.position.y = float(origin[0]), float(origin[1])
     msg.info.origin.orientation.w = 1.0
-    msg.data = np.ascontiguousarray(values, dtype=np.int8).ravel()
+    msg.data = _array("b", np.asarray(values, dtype=np.int8))
     return msg
 
 
@@ -152,7 +159,7 @@ def acoustic_to_msg(
     msg.info.height, msg.info.width = int(values.shape[0]), int(values.shape[1])
     msg.info.origin.position.x, msg.info.origin.position.y = float(origin[0]), float(origin[1])
     msg.info.origin.orientation.w = 1.0
-    msg.data = np.ascontiguousarray(values, dtype=np.float32).ravel()
+    msg.data = _array("f", np.asarray(values, dtype=np.float32))
     return msg
 
 
