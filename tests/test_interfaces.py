@@ -130,3 +130,18 @@ def test_binaural_audio_one_second_block_round_trips_bit_exact():
     back = np.asarray(copy.data, dtype=np.float32).reshape(copy.channels, copy.samples_per_channel)
     assert np.array_equal(back, audio)
     assert not any(math.isnan(v) for v in back[:, :10].ravel())
+
+
+def test_fast_occupancy_serialisation_is_byte_identical_to_rclpy() -> None:
+    import numpy as np
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from avgen_sim.ros import convert
+
+    values = np.random.default_rng(1).integers(-1, 101, (400, 400)).astype(np.int8)
+    for frame, t, origin in (("odom", 17.5, (-20.0, -20.05)), ("a_longer_frame", 0.0, (1.0, 2.0))):
+        msg = convert.occupancy_to_msg(values, 0.1, origin, convert.stamp(t), frame)
+        fast = convert.occupancy_to_cdr(values, 0.1, origin, convert.stamp(t), frame)
+        assert fast == serialize_message(msg)
+        back = deserialize_message(fast, type(msg))
+        assert (convert.msg_to_occupancy(back) == values).all() and back.header.frame_id == frame

@@ -200,3 +200,37 @@ def marker(
     m.scale.x, m.scale.y, m.scale.z = scale
     m.color.r, m.color.g, m.color.b, m.color.a = (*rgb, 0.9)
     return m
+
+
+_TYPESTORE = None
+
+
+def occupancy_to_cdr(
+    values: np.ndarray, resolution: float, origin: tuple[float, float], time: Time, frame_id: str = "odom"
+) -> bytes:
+    """The serialised OccupancyGrid of :func:`occupancy_to_msg`, byte for byte, built with rosbags'
+    NumPy CDR serialiser: rclpy serialises int8 sequences element by element (measured 3.7 ms for
+    400 x 400 cells against 0.5 ms here). Publishers take the bytes as they are."""
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore
+
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    t = _TYPESTORE.types
+    stamp = t["builtin_interfaces/msg/Time"](sec=int(time.sec), nanosec=int(time.nanosec))
+    grid = np.ascontiguousarray(values, dtype=np.int8)
+    msg = t["nav_msgs/msg/OccupancyGrid"](
+        header=t["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id),
+        info=t["nav_msgs/msg/MapMetaData"](
+            map_load_time=stamp,
+            resolution=float(np.float32(resolution)),
+            width=int(grid.shape[1]),
+            height=int(grid.shape[0]),
+            origin=t["geometry_msgs/msg/Pose"](
+                position=t["geometry_msgs/msg/Point"](x=float(origin[0]), y=float(origin[1]), z=0.0),
+                orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+        ),
+        data=grid.ravel(),
+    )
+    return bytes(_TYPESTORE.serialize_cdr(msg, "nav_msgs/msg/OccupancyGrid"))
