@@ -103,16 +103,16 @@ class PolicyNode(Node):
             self.warn(f"depth image dropped: {exc}")
 
     def on_occupancy(self, msg: OccupancyGrid) -> None:
-        try:
-            grid = OccupancyMap.from_grid_values(
-                convert.msg_to_occupancy(msg),
-                msg.info.resolution,
-                (msg.info.origin.position.x, msg.info.origin.position.y),
-            )
-        except ValueError as exc:
-            self.warn(f"occupancy grid dropped: {exc}")
+        # Most steps need no decision: keep the raw grid, build the map only when one is asked for.
+        if msg.info.width != msg.info.height or len(msg.data) != msg.info.width * msg.info.height:
+            self.warn(f"occupancy grid dropped: {msg.info.width} x {msg.info.height} cells, expected a square grid")
             return
-        self._keep("occupancy", msg.header.stamp, grid)
+        raw = (
+            convert.msg_to_occupancy(msg),
+            msg.info.resolution,
+            (msg.info.origin.position.x, msg.info.origin.position.y),
+        )
+        self._keep("occupancy", msg.header.stamp, raw)
 
     def on_acoustic(self, msg: AcousticGrid) -> None:
         self._keep("acoustic", msg.header.stamp, (convert.msg_to_acoustic(msg), msg.info.resolution))
@@ -136,7 +136,13 @@ class PolicyNode(Node):
             return  # not everything of that step has arrived yet
         pose = s["odom"][t]
         values, resolution = s["acoustic"][t]
-        obs = self.runner.observation(s["audio"][t], pose, s["occupancy"][t], values, resolution, req.navigable)
+        try:
+            occupancy = OccupancyMap.from_grid_values(*s["occupancy"][t])
+        except ValueError as exc:
+            self.warn(f"occupancy grid dropped: {exc}")
+            del s["occupancy"][t]
+            return
+        obs = self.runner.observation(s["audio"][t], pose, occupancy, values, resolution, req.navigable)
         d = self.runner.decide(obs, pose)
         msg = Waypoint(
             request_id=req.request_id,
