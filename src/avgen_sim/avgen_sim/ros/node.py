@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 
@@ -59,8 +60,10 @@ class RateLimitedWarnings:
 
 def cli_help(argv: list[str] | None, text: str) -> bool:
     """Print ``text`` for -h / --help (nodes take their settings as ROS parameters)."""
-    args = sys.argv[1:] if argv is None else argv[1:]
-    if "-h" in args or "--help" in args:
-        print(text)
+    argv = sys.argv if argv is None else argv
+    if "-h" in argv[1:] or "--help" in argv[1:]:
+        prog = os.path.basename(argv[0]) if argv else "node"
+        print(f"usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r FROM:=TO ...]]\n")
+        print(text.strip() + "\n")
         return True
     return False
