@@ -132,7 +132,10 @@ def test_binaural_audio_one_second_block_round_trips_bit_exact():
     assert not any(math.isnan(v) for v in back[:, :10].ravel())
 
 
-def test_fast_occupancy_serialisation_is_byte_identical_to_rclpy() -> None:
+def test_fast_occupancy_serialisation_decodes_as_rclpy_encodes() -> None:
+    """The rosbags-built CDR of an occupancy grid is what rclpy would send: same length, and
+    rclpy's own deserializer reads back every field. (Bytes are not compared one for one: rclpy
+    leaves CDR alignment padding uninitialised, so its output differs from run to run there.)"""
     import numpy as np
     from rclpy.serialization import deserialize_message, serialize_message
 
@@ -142,6 +145,8 @@ def test_fast_occupancy_serialisation_is_byte_identical_to_rclpy() -> None:
     for frame, t, origin in (("odom", 17.5, (-20.0, -20.05)), ("a_longer_frame", 0.0, (1.0, 2.0))):
         msg = convert.occupancy_to_msg(values, 0.1, origin, convert.stamp(t), frame)
         fast = convert.occupancy_to_cdr(values, 0.1, origin, convert.stamp(t), frame)
-        assert fast == serialize_message(msg)
-        back = deserialize_message(fast, type(msg))
+        reference = serialize_message(msg)
+        assert len(fast) == len(reference)
+        back, expected = deserialize_message(fast, type(msg)), deserialize_message(reference, type(msg))
+        assert back.header == expected.header and back.info == expected.info
         assert (convert.msg_to_occupancy(back) == values).all() and back.header.frame_id == frame

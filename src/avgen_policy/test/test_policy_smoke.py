@@ -53,6 +53,9 @@ def test_smoke_training_learns(easy_episodes, tmp_path: Path) -> None:
                 "clip": 0.2,
                 "linear_decay": False,
             },
+            # the SoundSpaces reward, not the cpu preset's denser one: pinned so that a change of
+            # the preset's reward cannot silently change what this test measures
+            "env": {"distance_reward_scale": 0.25, "wrong_stop_distance_scale": 0.0},
             "model": {"hidden": 64},
             "afso": {"batch": 64},
             "train": {"val_every": 10**6, "checkpoint_every": 50, "seed": 0},

@@ -208,9 +208,10 @@ _TYPESTORE = None
 def occupancy_to_cdr(
     values: np.ndarray, resolution: float, origin: tuple[float, float], time: Time, frame_id: str = "odom"
 ) -> bytes:
-    """The serialised OccupancyGrid of :func:`occupancy_to_msg`, byte for byte, built with rosbags'
-    NumPy CDR serialiser: rclpy serialises int8 sequences element by element (measured 3.7 ms for
-    400 x 400 cells against 0.5 ms here). Publishers take the bytes as they are."""
+    """The serialised OccupancyGrid of :func:`occupancy_to_msg` (same CDR, zeroed alignment
+    padding), built with rosbags' NumPy CDR serialiser: rclpy serialises int8 sequences element by
+    element (measured 3.7 ms for 400 x 400 cells against 0.5 ms here). Publishers take the bytes
+    as they are."""
     global _TYPESTORE
     if _TYPESTORE is None:
         from rosbags.typesys import Stores, get_typestore
