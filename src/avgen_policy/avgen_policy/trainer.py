@@ -2,7 +2,8 @@
 
 Outputs in the run folder: ``train.csv`` (one row per update), ``val.csv`` (one row per
 validation on val_unheard), TensorBoard events under ``tb/``, ``last.pt`` (every
-``checkpoint_every`` updates and at the end, atomically) and ``best.pt`` (best validation SPL).
+``checkpoint_every`` updates and at the end, atomically) and ``best.pt`` (best validation by
+:func:`val_score`: SPL, then SR, then the smaller distance to goal).
 ``--resume`` restores the model, optimiser, schedules, every RNG and the counters from
 ``last.pt`` and continues; the environments start fresh episodes.
 
@@ -56,6 +57,13 @@ TRAIN_FIELDS = [
 VAL_FIELDS = ["update", "decisions", "elapsed_s", "episodes", "spl", "sr", "sna", "distance_to_goal"]
 
 
+def val_score(val: dict) -> tuple[float, float, float]:
+    """How validations are ranked for ``best.pt``: SPL, ties broken by SR, then by the smaller
+    distance to goal. Early in a run every SPL is often 0, and the first validation would
+    otherwise stay "best" however much closer to the goals later ones end."""
+    return (float(val["spl"]), float(val["success"]), -float(val["distance_to_goal"]))
+
+
 class Trainer:
     def __init__(
         self,
@@ -90,6 +98,7 @@ class Trainer:
         self.decisions = 0
         self.elapsed = 0.0
         self.best_spl = -1.0
+        self.best_score: tuple[float, float, float] | None = None
         self.episodes_done = 0
         self.recent: deque[dict] = deque(maxlen=50)
         if resume:
@@ -109,6 +118,7 @@ class Trainer:
             "decisions": self.decisions,
             "elapsed_s": self.elapsed,
             "best_spl": self.best_spl,
+            "best_score": list(self.best_score) if self.best_score is not None else None,
             "episodes": self.episodes_done,
             "seed": self.seed,
             "git": checkpoint.git_revision(),
@@ -132,6 +142,8 @@ class Trainer:
         self.ppo.update_count = int(data["update"])
         self.decisions, self.elapsed = int(data["decisions"]), float(data["elapsed_s"])
         self.best_spl, self.episodes_done = float(data["best_spl"]), int(data["episodes"])
+        score = data.get("best_score")
+        self.best_score = tuple(float(v) for v in score) if score is not None else None
         checkpoint.set_rng_state(data["rng"])
         self.sampler.rng.bit_generator.state = data["sampler_rng"]
         aug = getattr(self.env.audio, "augmenter", None)
@@ -258,8 +270,9 @@ class Trainer:
                 )
                 for k, v in val.items():
                     writer.add_scalar(f"val/{k}", v, self.decisions)
-                if val["spl"] > self.best_spl:
-                    self.best_spl = val["spl"]
+                score = val_score(val)
+                if self.best_score is None or score > self.best_score:
+                    self.best_spl, self.best_score = val["spl"], score
                     self.save("best.pt")
             if n % cfg.train.checkpoint_every == 0 or n == total or out_of_time:
                 self.save()

@@ -30,11 +30,13 @@ SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
 SPLITS = ("test_unheard", "test_heard")
 
 
-def pick_checkpoint(run: Path) -> Path:
-    for name in ("best.pt", "last.pt"):
+def pick_checkpoint(run: Path, which: str = "best") -> Path:
+    """``best``: best.pt, else last.pt; ``last``: last.pt only."""
+    names = ("best.pt", "last.pt") if which == "best" else ("last.pt",)
+    for name in names:
         if (run / name).exists():
             return run / name
-    raise AvgenError(f"{run}: no best.pt or last.pt (is this a training run folder?)")
+    raise AvgenError(f"{run}: no {' or '.join(names)} (is this a training run folder?)")
 
 
 def shipped_payload(data: dict, source: Path) -> dict:
@@ -71,6 +73,10 @@ def last_row(path: Path) -> dict:
     return rows[-1] if rows else {}
 
 
+def all_rows(path: Path) -> list[dict]:
+    return list(csv.DictReader(path.read_text().splitlines())) if path.exists() else []
+
+
 def markdown(card: dict) -> str:
     p, cfg = card["provenance"], card["config"]
     lines = [
@@ -82,6 +88,14 @@ def markdown(card: dict) -> str:
         f"- training: {p['update']} PPO updates, {p['decisions']:,} decisions, {p['episodes']:,} episodes, "
         f"{p['wall_time_s'] / 60:.1f} min wall ({card['training_machine']})",
         f"- checkpoint: update {p['update']} of `{p['source']}` (best SPL on val_unheard: {p['best_val_spl']:.3f})",
+        "- validation during training (val_unheard; update: SR / SPL / distance to goal m): "
+        + (
+            ", ".join(
+                f"{r['update']}: {float(r['sr']):.2f} / {float(r['spl']):.2f} / {float(r['distance_to_goal']):.2f}"
+                for r in card.get("validation", [])
+            )
+            or "none"
+        ),
         f"- network: hidden {cfg['model']['hidden']}, map {cfg['model']['map_size']} x {cfg['model']['map_size']}; "
         f"AFSO {'on' if cfg['afso']['enabled'] else 'off'}, mix-up {'on' if cfg['augment']['mixup'] else 'off'}, "
         f"reverse {'on' if cfg['augment']['reverse'] else 'off'}",
@@ -118,11 +132,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--name", required=True, help="model name, e.g. av_gen")
     p.add_argument("--episodes", type=int, default=200, help="first N episodes of each test split (default 200)")
     p.add_argument("--nproc", type=int, default=1, help="evaluation processes")
+    p.add_argument(
+        "--checkpoint",
+        choices=("best", "last"),
+        default="best",
+        help="ship best.pt (best on val_unheard; the default, last.pt when there is none) or last.pt",
+    )
     p.add_argument("--out", type=Path, default=SOURCE_MODELS, help=f"model folder (default {SOURCE_MODELS})")
     args = p.parse_args(argv)
     if not args.name.isidentifier():
         raise AvgenError(f"--name must be a plain identifier such as av_gen, got {args.name!r}")
-    source = pick_checkpoint(args.run)
+    source = pick_checkpoint(args.run, args.checkpoint)
     data, config = checkpoint.load(source)
     payload = shipped_payload(data, source)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -159,11 +179,13 @@ def main(argv: list[str] | None = None) -> int:
         "training_machine": "2-core CPU development machine, no GPU",
         "last_train_row": last_row(args.run / "train.csv"),
         "last_val_row": last_row(args.run / "val.csv"),
+        "validation": all_rows(args.run / "val.csv"),
         "evaluation": evaluation,
         "config": to_dict(config),
         "commands": [
             *train_commands(args.run, config.name, preset, payload["provenance"]["seed"]),
-            f"ros2 run avgen_policy ship_model --run {args.run} --name {args.name} --episodes {args.episodes}",
+            f"ros2 run avgen_policy ship_model --run {args.run} --name {args.name} --episodes {args.episodes}"
+            + (f" --checkpoint {args.checkpoint}" if args.checkpoint != "best" else ""),
             *(
                 f"ros2 run avgen_policy evaluate --checkpoint {args.name} --split {s} --episodes {args.episodes} "
                 f"--json results/{args.name}_{s}.json"
