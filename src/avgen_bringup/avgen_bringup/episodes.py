@@ -71,12 +71,18 @@ class EpisodeClient:
                 tick()
         return condition()
 
-    def wait_for_graph(self, publishers: list[str], timeout: float, tick=None) -> list[str]:
-        """Wait until the reset service answers and every topic has a publisher; returns what
-        is still missing (empty when the graph is up)."""
+    def wait_for_graph(self, topics: list[str] | dict[str, int], timeout: float, tick=None) -> list[str]:
+        """Wait until the reset service answers and every topic has a publisher (and, for a dict
+        ``topic -> n``, at least n subscribers besides this client's own); returns what is still
+        missing (empty when the graph is up)."""
+        wanted = topics if isinstance(topics, dict) else dict.fromkeys(topics, 0)
 
         def missing() -> list[str]:
-            out = [t for t in publishers if self.node.count_publishers(t) < 1]
+            out = [t for t in wanted if self.node.count_publishers(t) < 1]
+            for topic, n in wanted.items():
+                own = sum(1 for s in self.node.subscriptions if s.topic_name == topic)
+                if n and self.node.count_subscribers(topic) - own < n:
+                    out.append(f"{n} subscriber(s) of {topic}")
             if not self.reset_client.service_is_ready():
                 out.append("service /avgen/reset_episode")
             return out

@@ -66,10 +66,19 @@ def parse_overrides(items: list[str]) -> dict[str, dict[str, str]]:
     return out
 
 
-def expected_topics(waypoints: bool) -> list[str]:
-    topics = ["/avgen/audio", "/avgen/occupancy", "/avgen/acoustic_map", "/avgen/action"]
+def expected_topics(waypoints: bool) -> dict[str, int]:
+    """Topic -> how many of the stack's nodes subscribe to it. The graph is up when every topic
+    has a publisher and that many subscribers: the first messages of an episode then find their
+    readers instead of being lost (sensor QoS is volatile) and waiting for a re-publication."""
+    # subscribers: acoustic_node and policy_node (audio); occupancy_node (depth; policy_node too for
+    # AV-NAV); occupancy_node, acoustic_node, policy_node (+ planner_node) (odom and episode);
+    # planner_node and policy_node (maps, AV-WaN / AV-GeN); sim_node (action)
+    topics = {"/avgen/audio": 2, "/camera/depth/image_raw": 2, "/odom": 3, "/avgen/episode": 3}
+    topics.update({"/avgen/occupancy": 0, "/avgen/acoustic_map": 0, "/avgen/action": 1})
     if waypoints:
-        topics += ["/avgen/decision_request", "/avgen/waypoint"]
+        topics.update({"/camera/depth/image_raw": 1, "/odom": 4, "/avgen/episode": 4})
+        topics.update({"/avgen/occupancy": 2, "/avgen/acoustic_map": 1})
+        topics.update({"/avgen/decision_request": 1, "/avgen/waypoint": 1})
     return topics
 
 

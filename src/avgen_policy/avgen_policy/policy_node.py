@@ -9,6 +9,13 @@ stale data. A repeated request (the planner's retry) gets the same answer again;
 advances once per decision and is reset when /avgen/episode announces a new episode.
 AV-NAV checkpoints: publishes /avgen/action (DiscreteAction) for every step (audio + depth).
 
+Episodes: the simulator publishes /avgen/episode first at every step, but messages on different
+topics arrive in no guaranteed order. Once the node has seen an /avgen/episode message it decides
+on a stamp only after the status of that stamp has arrived, so the GRU state is always reset
+before the first decision of a new episode, and a new episode forgets only what is stamped before
+its start (nothing of the new episode that arrived early is lost). Without /avgen/episode (a real
+robot, a bag without it) it decides as soon as the sensor data of the stamp are in.
+
 ``checkpoint`` is a file or a shipped model name (``av_nav``, ``av_wan``, ``av_gen``); it is
 loaded with ``torch.load(weights_only=True)``.
 """
@@ -29,6 +36,7 @@ from avgen_sim.ros import convert, qos
 from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
 
 KEEP_S = 5.0  # seconds of messages kept per stream
+EPS = 1e-6  # s: the messages of one step carry equal stamps; this absorbs float rounding
 
 
 class PolicyNode(Node):
@@ -47,9 +55,11 @@ class PolicyNode(Node):
             "occupancy": {},
             "acoustic": {},
             "depth": {},
+            "status": {},
         }
+        self.episode_start: float | None = None
         self.pending: DecisionRequest | None = None
-        self.answers: dict[int, Waypoint] = {}
+        self.answers: dict[tuple[int, float], Waypoint] = {}  # (request id, stamp) -> answer
         self.actions: dict[float, DiscreteAction] = {}
         self.create_subscription(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
         self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
@@ -74,15 +84,29 @@ class PolicyNode(Node):
             del stream[old]
         if self.runner.waypoints:
             self._decide_waypoint()
-        elif name in ("audio", "depth"):
+        elif name in ("audio", "depth", "status"):
             self._decide_action(t, again)
 
     def on_episode(self, msg: EpisodeStatus) -> None:
+        t = convert.seconds(msg.header.stamp)
         if msg.episode_id != self.runner.episode:
+            start = t - float(msg.step)  # one second of sim time per step
             self.runner.new_episode(msg.episode_id)
-            self.pending, self.answers, self.actions = None, {}, {}
+            self.episode_start = start
+            old = start - EPS
+            if self.pending is not None and convert.seconds(self.pending.header.stamp) < old:
+                self.pending = None
+            self.answers = {k: v for k, v in self.answers.items() if k[1] >= old}
+            self.actions = {k: v for k, v in self.actions.items() if k >= old}
             for stream in self.streams.values():
-                stream.clear()
+                for stamp in [k for k in stream if k < old]:
+                    del stream[stamp]
+        self._keep("status", msg.header.stamp, msg.episode_id)
+
+    def _episode_known(self, t: float) -> bool:
+        """Whether the episode of stamp ``t`` is known (always, without /avgen/episode)."""
+        status = self.streams["status"]
+        return self.episode_start is None or any(k >= t - EPS for k in status)
 
     def on_audio(self, msg: BinauralAudio) -> None:
         try:
@@ -118,7 +142,7 @@ class PolicyNode(Node):
         self._keep("acoustic", msg.header.stamp, (convert.msg_to_acoustic(msg), msg.info.resolution))
 
     def on_request(self, msg: DecisionRequest) -> None:
-        answered = self.answers.get(msg.request_id)
+        answered = self.answers.get((msg.request_id, convert.seconds(msg.header.stamp)))
         if answered is not None:  # a retry: the answer was lost, not the decision to make
             self.pub.publish(answered)
             return
@@ -132,7 +156,7 @@ class PolicyNode(Node):
             return
         t = convert.seconds(req.header.stamp)
         s = self.streams
-        if not all(t in s[k] for k in ("audio", "odom", "occupancy", "acoustic")):
+        if not all(t in s[k] for k in ("audio", "odom", "occupancy", "acoustic")) or not self._episode_known(t):
             return  # not everything of that step has arrived yet
         pose = s["odom"][t]
         values, resolution = s["acoustic"][t]
@@ -154,7 +178,9 @@ class PolicyNode(Node):
         )
         msg.header.stamp, msg.header.frame_id = req.header.stamp, self.frame_id
         msg.target.x, msg.target.y = float(d.target[0]), float(d.target[1])
-        self.answers[req.request_id] = msg
+        self.answers[(req.request_id, t)] = msg
+        for key in [k for k in self.answers if k[1] < t - KEEP_S]:
+            del self.answers[key]
         self.pending = None
         self.pub.publish(msg)
 
@@ -164,7 +190,7 @@ class PolicyNode(Node):
             if again:  # the sim published this step again: the action was lost
                 self.pub.publish(self.actions[t])
             return
-        if t not in s["audio"] or t not in s["depth"]:
+        if t not in s["audio"] or t not in s["depth"] or not self._episode_known(t):
             return
         obs = self.runner.observation(s["audio"][t], None, depth=s["depth"][t])
         d = self.runner.decide(obs, None)
