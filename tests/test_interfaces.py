@@ -150,3 +150,20 @@ def test_fast_occupancy_serialisation_decodes_as_rclpy_encodes() -> None:
         back, expected = deserialize_message(fast, type(msg)), deserialize_message(reference, type(msg))
         assert back.header == expected.header and back.info == expected.info
         assert (convert.msg_to_occupancy(back) == values).all() and back.header.frame_id == frame
+
+
+def test_growing_path_appends_only_new_poses() -> None:
+    from avgen_sim.ros import convert
+
+    path = convert.GrowingPath()
+    first = path.extend([(0.0, 0.0), (1.0, 0.0)], convert.stamp(3.0), "odom")
+    kept = first.poses[0]
+    msg = path.extend([(1.0, 1.0)], convert.stamp(4.0), "odom")
+    assert len(path) == 3 and msg.poses[0] is kept  # earlier poses are not rebuilt
+    assert [(p.pose.position.x, p.pose.position.y) for p in msg.poses] == [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]
+    assert [p.header.stamp.sec for p in msg.poses] == [3, 3, 4] and msg.header.stamp.sec == 4
+    assert msg.header.frame_id == "odom" and all(p.pose.orientation.w == 1.0 for p in msg.poses)
+    assert (
+        convert.path_msg([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)], convert.stamp(4.0), "odom").poses[2].pose
+        == msg.poses[2].pose
+    )

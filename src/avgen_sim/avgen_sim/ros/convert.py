@@ -180,6 +180,29 @@ def path_msg(points, time: Time, frame_id: str) -> Path:
     return path
 
 
+class GrowingPath:
+    """A nav_msgs/Path that only grows (a trajectory): each step adds messages for its new points
+    only. Building every PoseStamped again each step cost 6.6 ms of the sim node's 8 ms per step
+    at 170 poses (measured); each pose keeps the stamp of the step that added it."""
+
+    def __init__(self) -> None:
+        self.msg = Path()
+
+    def __len__(self) -> int:
+        return len(self.msg.poses)
+
+    def extend(self, points, time: Time, frame_id: str) -> Path:
+        """Append (x, y) ``points``; the path's header gets ``time``. Returns the message."""
+        self.msg.header.stamp, self.msg.header.frame_id = time, frame_id
+        for x, y in points:
+            ps = PoseStamped()
+            ps.header.stamp, ps.header.frame_id = time, frame_id
+            ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+            ps.pose.orientation.w = 1.0
+            self.msg.poses.append(ps)
+        return self.msg
+
+
 def marker(
     ns: str,
     marker_id: int,
