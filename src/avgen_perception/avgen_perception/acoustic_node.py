@@ -7,7 +7,8 @@ Subscribes /avgen/audio (avgen_msgs/BinauralAudio), /odom, /avgen/episode. Publi
 /avgen/acoustic_map (avgen_msgs/AcousticGrid, reliable + transient local; NaN = never visited)
 stamped like the audio it includes. The intensity is avgen_sim.features.intensity, the same
 function training uses. Audio with the wrong channel count, sample rate or length is dropped
-with a rate-limited warning. Parameters: ``acoustic.*`` (AcousticMapConfig), ``sample_rate``,
+with a rate-limited warning; a step received again (same stamp) is not averaged in twice
+(sync.MapFeed). Parameters: ``acoustic.*`` (AcousticMapConfig), ``sample_rate``,
 ``sync.*``, ``frame_id``.
 """
 
@@ -20,7 +21,7 @@ from rclpy.node import Node
 
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, EpisodeStatus
 from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
-from avgen_perception.sync import Pairing, PoseBuffer
+from avgen_perception.sync import MapFeed
 from avgen_sim.ros import convert, qos
 from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
 from avgen_sim.ros.params import declare_config
@@ -36,8 +37,7 @@ class AcousticNode(Node):
         tolerance = self.declare_parameter("sync.tolerance", 0.02).value
         max_jump = self.declare_parameter("sync.max_jump", 2.0).value
         self.map = AcousticMap(self.config)
-        self.poses = PoseBuffer(tolerance=tolerance, max_jump=max_jump)
-        self.pairing = Pairing(self.poses)
+        self.feed = MapFeed(self.map, self.publish, tolerance=tolerance, max_jump=max_jump)
         self.episode_id = None
         self.pub = self.create_publisher(AcousticGrid, "/avgen/acoustic_map", qos.MAP)
         self.create_subscription(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
@@ -47,9 +47,7 @@ class AcousticNode(Node):
     def on_episode(self, msg: EpisodeStatus) -> None:
         if msg.episode_id != self.episode_id:
             self.episode_id = msg.episode_id
-            self.map.reset()
-            self.poses.clear()
-            self.pairing.clear()
+            self.feed.new_episode(convert.seconds(msg.header.stamp))
 
     def on_odom(self, msg: Odometry) -> None:
         try:
@@ -57,11 +55,8 @@ class AcousticNode(Node):
         except ValueError as exc:
             self.warn(f"odometry dropped: {exc}")
             return
-        if self.poses.push(convert.seconds(msg.header.stamp), pose):
+        if self.feed.pose(convert.seconds(msg.header.stamp), pose):
             self.warn("odometry jumped (new episode, relocalisation or time reset): starting a new map")
-            self.map.reset()
-        for t, audio, p in self.pairing.pose_arrived():
-            self.integrate(t, audio, p)
 
     def on_audio(self, msg: BinauralAudio) -> None:
         try:
@@ -69,11 +64,9 @@ class AcousticNode(Node):
         except ValueError as exc:
             self.warn(f"audio dropped: {exc}")
             return
-        for t, a, p in self.pairing.add(convert.seconds(msg.header.stamp), audio):
-            self.integrate(t, a, p)
+        self.feed.observation(convert.seconds(msg.header.stamp), audio)
 
-    def integrate(self, t: float, audio, pose) -> None:
-        self.map.update(audio, pose)
+    def publish(self, t: float) -> None:
         self.pub.publish(
             convert.acoustic_to_msg(
                 self.map.values, self.config.resolution, self.map.origin, convert.stamp(t), self.frame_id

@@ -8,7 +8,8 @@ Subscribes /camera/depth/image_raw (sensor_msgs/Image, 32FC1 metres or 16UC1 mm,
 /avgen/occupancy (nav_msgs/OccupancyGrid, reliable + transient local; 0..100 occupied
 probability in percent, -1 unknown, as Nav2's costmaps) stamped like the depth image it
 includes. Depth of the wrong size or encoding is dropped with a rate-limited warning; NaN / Inf
-pixels are ignored (REP-118); an odometry jump starts a new map. Parameters: ``map.*``
+pixels are ignored (REP-118); an odometry jump starts a new map; a step received again (same
+stamp) is not integrated twice, the map of that stamp is published again (sync.MapFeed). Parameters: ``map.*``
 (OccupancyConfig), ``camera.*`` (DepthCamera), ``sync.*``, ``frame_id``.
 """
 
@@ -22,7 +23,7 @@ from sensor_msgs.msg import Image
 
 from avgen_msgs.msg import EpisodeStatus
 from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
-from avgen_perception.sync import Pairing, PoseBuffer
+from avgen_perception.sync import MapFeed
 from avgen_sim.depth import DepthCamera
 from avgen_sim.ros import convert, qos
 from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
@@ -39,8 +40,7 @@ class OccupancyNode(Node):
         tolerance = self.declare_parameter("sync.tolerance", 0.02).value
         max_jump = self.declare_parameter("sync.max_jump", 2.0).value
         self.map = OccupancyMap(self.map_config, self.camera)
-        self.poses = PoseBuffer(tolerance=tolerance, max_jump=max_jump)
-        self.pairing = Pairing(self.poses)
+        self.feed = MapFeed(self.map, self.publish, tolerance=tolerance, max_jump=max_jump)
         self.episode_id = None
         self.pub = self.create_publisher(OccupancyGrid, "/avgen/occupancy", qos.MAP)
         self.create_subscription(Image, "/camera/depth/image_raw", self.on_depth, qos.SENSOR)
@@ -50,13 +50,10 @@ class OccupancyNode(Node):
     def on_episode(self, msg: EpisodeStatus) -> None:
         if msg.episode_id != self.episode_id:
             self.episode_id = msg.episode_id
-            self.new_map("new episode " + msg.episode_id)
-
-    def new_map(self, why: str) -> None:
-        self.map.reset()
-        self.poses.clear()
-        self.pairing.clear()
-        self.get_logger().info(f"new map ({why})")
+            start = convert.seconds(msg.header.stamp)
+            rebuilt = self.feed.new_episode(start)
+            what = "rebuilt from its first observations" if rebuilt else "from its first observation"
+            self.get_logger().info(f"new map for episode {msg.episode_id} at t={start:.3f} ({what})")
 
     def on_odom(self, msg: Odometry) -> None:
         try:
@@ -64,11 +61,8 @@ class OccupancyNode(Node):
         except ValueError as exc:
             self.warn(f"odometry dropped: {exc}")
             return
-        if self.poses.push(convert.seconds(msg.header.stamp), pose):
+        if self.feed.pose(convert.seconds(msg.header.stamp), pose):
             self.warn("odometry jumped (new episode, relocalisation or time reset): starting a new map")
-            self.map.reset()
-        for t, depth, p in self.pairing.pose_arrived():
-            self.integrate(t, depth, p)
 
     def on_depth(self, msg: Image) -> None:
         try:
@@ -76,11 +70,9 @@ class OccupancyNode(Node):
         except ValueError as exc:
             self.warn(f"depth image dropped: {exc}")
             return
-        for t, d, p in self.pairing.add(convert.seconds(msg.header.stamp), depth):
-            self.integrate(t, d, p)
+        self.feed.observation(convert.seconds(msg.header.stamp), depth)
 
-    def integrate(self, t: float, depth, pose) -> None:
-        self.map.update(depth, pose)
+    def publish(self, t: float) -> None:
         self.pub.publish(  # serialised bytes: the same message, built 7x faster than by rclpy
             convert.occupancy_to_cdr(
                 self.map.to_grid_values(), self.map.resolution, self.map.origin, convert.stamp(t), self.frame_id

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from avgen_perception.sync import Pairing, PoseBuffer
+from avgen_perception.sync import MapFeed, Pairing, PoseBuffer
 
 
 def test_exact_and_nearest_within_tolerance():
@@ -51,3 +51,83 @@ def test_jumps_and_time_going_back_are_reported():
     assert poses.push(2.0, np.array([5.0, 0.0, 0.0]))  # 4 m in one step
     assert len(poses.stamps) == 1
     assert poses.push(0.5, np.array([5.0, 0.0, 0.0]))  # time went backwards (a bag looped)
+
+
+class AveragingMap:
+    """A map that averages revisits, as the occupancy and acoustic maps do."""
+
+    def __init__(self) -> None:
+        self.value: float | None = None
+        self.seen: list[float] = []
+
+    def update(self, observation: float, pose) -> None:
+        self.value = observation if self.value is None else 0.5 * self.value + 0.5 * observation
+        self.seen.append(observation)
+
+    def reset(self) -> None:
+        self.value, self.seen = None, []
+
+
+def feed_of(m: AveragingMap, published: list) -> MapFeed:
+    return MapFeed(m, lambda t: published.append((t, m.value)))
+
+
+def test_feed_publishes_after_each_integration_with_its_stamp():
+    m, published = AveragingMap(), []
+    feed = feed_of(m, published)
+    feed.observation(0.0, 4.0)  # waits for its pose
+    feed.observation(1.0, 8.0)
+    assert published == []
+    feed.pose(0.0, np.zeros(3))
+    feed.pose(1.0, np.zeros(3))
+    assert published == [(0.0, 4.0), (1.0, 6.0)]
+
+
+def test_feed_integrates_a_stamp_once_and_republishes_the_latest():
+    m, published = AveragingMap(), []
+    feed = feed_of(m, published)
+    for t, v in ((0.0, 4.0), (1.0, 8.0)):
+        feed.pose(t, np.zeros(3))
+        feed.observation(t, v)
+    feed.observation(1.0, 8.0)  # the step published again
+    feed.observation(0.0, 4.0)  # an old one again: ignored, not republished
+    assert m.seen == [4.0, 8.0] and m.value == 6.0 and feed.duplicates == 2
+    assert published == [(0.0, 4.0), (1.0, 6.0), (1.0, 6.0)]
+
+
+def test_new_episode_announced_after_its_first_step_keeps_that_step():
+    m, published = AveragingMap(), []
+    feed = feed_of(m, published)
+    feed.pose(5.0, np.zeros(3))
+    feed.observation(5.0, 1.0)  # the old episode's last step
+    feed.pose(6.0, np.ones(3))
+    feed.observation(6.0, 3.0)  # the new episode's first step, before its announcement
+    assert m.value == 2.0
+    assert feed.new_episode(6.0)
+    assert m.seen == [3.0] and m.value == 3.0 and published[-1] == (6.0, 3.0)
+    assert feed.new_episode(6.0) is False  # the map is the new episode's already: left alone
+    assert m.seen == [3.0]
+
+
+def test_new_episode_announced_first_starts_from_its_first_step():
+    m, published = AveragingMap(), []
+    feed = feed_of(m, published)
+    feed.pose(5.0, np.zeros(3))
+    feed.observation(5.0, 1.0)
+    feed.observation(6.0, 3.0)  # waits for its pose: kept through the announcement
+    assert feed.new_episode(6.0)
+    assert m.value is None and feed.poses.stamps == []
+    feed.pose(6.0, np.ones(3))
+    assert m.seen == [3.0] and published[-1] == (6.0, 3.0)
+
+
+def test_an_odometry_jump_starts_a_new_map_and_forgets_the_integrated_stamps():
+    m, published = AveragingMap(), []
+    feed = feed_of(m, published)
+    feed.pose(0.0, np.zeros(3))
+    feed.observation(0.0, 4.0)
+    assert feed.pose(0.5, np.array([10.0, 0.0, 0.0]))
+    assert m.value is None
+    feed.pose(0.0, np.zeros(3))  # time went back (a bag looped): the same stamps are new again
+    feed.observation(0.0, 4.0)
+    assert m.seen == [4.0]
