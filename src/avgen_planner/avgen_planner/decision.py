@@ -58,6 +58,16 @@ class DecisionLoop:
         self.planner = WaypointPlanner(self.planner_config)
         self.reset()
 
+    def configure(self, planner_config: PlannerConfig | None = None, config: DecisionConfig | None = None) -> None:
+        """New settings while running (``ros2 param set``): the planner's from its next step on
+        (see :meth:`WaypointPlanner.configure`), including the navigability mask of the next
+        request; ``retry_after`` from the next timer check."""
+        if planner_config is not None:
+            self.planner_config = planner_config
+            self.planner.configure(planner_config)
+        if config is not None:
+            self.config = config
+
     def reset(self) -> None:
         """A new episode: forget the waypoint, requests and stamps."""
         self.planner.reset()

@@ -420,6 +420,18 @@ class WaypointPlanner:
         self._goal_xy = self._anchor = self._index = self._path = self._last = None
         self._taken = 0
 
+    def configure(self, config: PlannerConfig) -> None:
+        """New settings (``ros2 param set``), used from the next step on: the path is planned
+        again; with a new ``grid_size`` the current waypoint keeps its anchor and lattice offset
+        (its goal moves onto the new lattice) and the actions already taken still count; a new
+        ``seed`` reseeds the random actions at the next :meth:`reset`."""
+        old, self.config = self.config, config
+        self._path = None
+        if self._anchor is not None and config.grid_size != old.grid_size:
+            taken = self._taken
+            self._set(self._anchor, self._goal_node)
+            self._taken = taken
+
     @property
     def bumps(self) -> np.ndarray:
         """(B, 2) odom midpoints of edges blocked by collisions."""

@@ -11,6 +11,8 @@ stamped with the observation it answers), /avgen/plan (nav_msgs/Path in odom), /
 needs a new waypoint; an unanswered request is repeated after ``decision.retry_after`` seconds
 (wall clock). Out-of-range or stale waypoints are dropped with a warning. Parameters:
 ``planner.*`` (PlannerConfig), ``decision.*`` (DecisionConfig), ``sync.*``, ``frame_id``.
+``planner.*`` and ``decision.*`` can be changed while it runs (``ros2 param set``; checked as at
+start-up, used from the next step); ``sync.*`` and ``frame_id`` are read at start-up only.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from avgen_planner.decision import DecisionConfig, DecisionLoop, Output
 from avgen_planner.planner import PlannerConfig
 from avgen_sim.ros import convert, qos
 from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
-from avgen_sim.ros.params import declare_config
+from avgen_sim.ros.params import declare_config, startup_only, watch_config
 
 
 class PlannerNode(Node):
@@ -46,6 +48,9 @@ class PlannerNode(Node):
             tolerance=self.declare_parameter("sync.tolerance", 0.02).value,
             max_jump=self.declare_parameter("sync.max_jump", 2.0).value,
         )
+        watch_config(self, "planner", lambda: self.loop.planner_config, self.on_planner_config)
+        watch_config(self, "decision", lambda: self.loop.config, self.on_decision_config)
+        startup_only(self, ["frame_id", "sync.*"])
         self.pairing = Pairing(self.poses)
         self.episode_id = None
         self.action_pub = self.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
@@ -57,6 +62,14 @@ class PlannerNode(Node):
         self.create_subscription(Waypoint, "/avgen/waypoint", self.on_waypoint, qos.COMMAND)
         self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
         self.create_timer(0.1, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def on_planner_config(self, config: PlannerConfig) -> None:
+        self.loop.configure(planner_config=config)
+        self.get_logger().info(f"planner parameters changed: {config}")
+
+    def on_decision_config(self, config: DecisionConfig) -> None:
+        self.loop.configure(config=config)
+        self.get_logger().info(f"decision parameters changed: {config}")
 
     def on_episode(self, msg: EpisodeStatus) -> None:
         if msg.episode_id != self.episode_id:

@@ -148,6 +148,26 @@ def flat_fields(cls: type) -> dict[str, tuple[Any, Any]]:
     return out
 
 
+def replace_fields(obj: T, changes: dict[str, Any], prefix: str = "") -> T:
+    """A copy of config dataclass ``obj`` with the flat ``changes`` (``{"a.b": value}``, the names
+    of :func:`flat_fields`) applied, checked as :func:`from_dict` checks a config file: a wrong
+    type, an unknown key or a value the dataclass refuses raises ConfigError naming the key."""
+    cls = type(obj)
+    values = {name: _flat_value(obj, name) for name in flat_fields(cls)}
+    unknown = sorted(set(changes) - set(values))
+    if unknown:
+        where = f"{prefix}." if prefix else ""
+        raise ConfigError(f"unknown key '{where}{unknown[0]}'")
+    values.update(changes)
+    return from_dict(cls, unflatten(values), prefix)
+
+
+def _flat_value(obj: Any, name: str) -> Any:
+    for part in name.split("."):
+        obj = getattr(obj, part)
+    return list(obj) if isinstance(obj, tuple) else obj
+
+
 def unflatten(flat: dict[str, Any]) -> dict:
     out: dict = {}
     for key, value in flat.items():

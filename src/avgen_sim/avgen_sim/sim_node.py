@@ -11,7 +11,9 @@ floor plan, transient local), /avgen/markers (agent, goal) and /avgen/trajectory
 Subscribes /avgen/action (DiscreteAction): applied only when its stamp is the current step's.
 Serves /avgen/reset_episode (ResetEpisode). If no valid action arrives within
 ``republish_after`` seconds (wall clock), the current step is published again, so a lost
-message never stalls the loop. Parameters: see config/sim_node.yaml in avgen_bringup.
+message never stalls the loop. Parameters: see config/sim_node.yaml in avgen_bringup;
+``sim.max_steps`` and ``republish_after`` can be changed while it runs (``ros2 param set``;
+max_steps from the next episode on), the others are read at start-up only.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from avgen_msgs.srv import ResetEpisode
 from avgen_sim.errors import AvgenError
 from avgen_sim.ros import convert, qos
 from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
-from avgen_sim.ros.params import declare_config
+from avgen_sim.ros.params import declare_config, startup_only, watch_config, watch_parameter
 from avgen_sim.simloop import MODES, SimConfig, SimulationLoop
 from avgen_sim.visual import scene_grid_in_odom
 
@@ -49,6 +51,15 @@ class SimNode(Node):
         self.base_frame = self.declare_parameter("base_frame", "base_link").value
         self.odom_frame = self.declare_parameter("odom_frame", "odom").value
         start = self.declare_parameter("start_episode", "").value  # e.g. "test_unheard/0": reset at start-up
+        watch_config(self, "sim", lambda: self.sim.config, self.on_sim_config)
+        watch_parameter(
+            self,
+            "republish_after",
+            lambda v: setattr(self, "republish_after", float(v)),
+            lambda v: None if v > 0 else f"must be positive, got {v}",
+        )
+        fixed = [f"sim.{f}" for f in SimConfig.STARTUP_ONLY]
+        startup_only(self, [*fixed, "camera_frame", "base_frame", "odom_frame", "start_episode"])
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos.CLOCK)
         self.pub_audio = self.create_publisher(BinauralAudio, "/avgen/audio", qos.SENSOR)
         self.pub_depth = self.create_publisher(Image, "/camera/depth/image_raw", qos.SENSOR)
@@ -66,6 +77,10 @@ class SimNode(Node):
         if start:
             split, _, index = start.partition("/")
             self.start(self.sim.episode_for("benchmark", split, int(index or 0)))
+
+    def on_sim_config(self, config: SimConfig) -> None:
+        self.sim.configure(config)
+        self.get_logger().info(f"sim parameters changed (from the next episode): max_steps {config.max_steps}")
 
     # -- episodes ---------------------------------------------------------------------------------
     def start(self, episode) -> None:

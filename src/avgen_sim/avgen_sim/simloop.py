@@ -8,7 +8,7 @@ environment core (:class:`avgen_sim.env.BatchedNavEnv`) and audio renderer as tr
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -32,6 +32,13 @@ class SimConfig:
     sample_rate: int = 16000
     sound_folder: str = ""  # extra sounds (WAV / FLAC / OGG); their ids are paths relative to it
     map_wall_height: float = 2.5
+
+    STARTUP_ONLY = ("grid_size", "onset_mode", "sample_rate", "sound_folder", "map_wall_height")
+    """Fields that shape the scene library, sound bank and renderer built at start-up."""
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
 
 
 @dataclass
@@ -72,6 +79,16 @@ class SimulationLoop:
         self.status = Status()
         self.trajectory: list[np.ndarray] = []
         self._observation: Observation | None = None
+
+    def configure(self, config: SimConfig) -> None:
+        """New settings while running (``ros2 param set``): ``max_steps`` applies from the next
+        episode on; the :attr:`SimConfig.STARTUP_ONLY` fields cannot change."""
+        fixed = [f for f in SimConfig.STARTUP_ONLY if getattr(config, f) != getattr(self.config, f)]
+        if fixed:
+            raise AvgenError(f"sim.{fixed[0]} is read at start-up only: restart the simulator to change it")
+        self.config = config
+        if self.env is not None:
+            self.env.config = replace(self.env.config, max_steps=config.max_steps)
 
     # -- episodes -----------------------------------------------------------------------------
     def episode_for(
