@@ -24,6 +24,7 @@ setup(
             "doctor = avgen_bringup.doctor:main",
             "stack = avgen_bringup.stack:main",
             "benchmark = avgen_bringup.benchmark:main",
+            "replay = avgen_bringup.replay:main",
         ],
     },
 )

@@ -22,6 +22,16 @@ def _submodules(package: ModuleType) -> list[tuple[str, bool]]:
     )
 
 
+def _load(name: str) -> ModuleType | None:
+    """Import a command or verb module; one that fails to import is skipped with a warning (as
+    ros2cli does with a broken entry point), so it cannot take every other command down."""
+    try:
+        return importlib.import_module(name)
+    except Exception as exc:
+        print(f"Failed to load entry point '{name.rsplit('.', 1)[-1]}': {exc}", file=sys.stderr)
+        return None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ros2",
@@ -31,7 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(title="Commands", metavar="Call `ros2 <command> -h` for more detailed usage.")
     for name, is_pkg in _submodules(commands):
-        module = importlib.import_module(f"{commands.__name__}.{name}")
+        module = _load(f"{commands.__name__}.{name}")
+        if module is None:
+            continue
         cmd_parser = sub.add_parser(name, help=_summary(module), description=_summary(module))
         if not is_pkg:
             module.add_arguments(cmd_parser)
@@ -42,7 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
         )
         cmd_parser.set_defaults(_main=None, _parser=cmd_parser)
         for verb, _ in _submodules(module):
-            verb_module = importlib.import_module(f"{module.__name__}.{verb}")
+            verb_module = _load(f"{module.__name__}.{verb}")
+            if verb_module is None:
+                continue
             verb_parser = verbs.add_parser(verb, help=_summary(verb_module), description=_summary(verb_module))
             verb_module.add_arguments(verb_parser)
             verb_parser.set_defaults(_main=verb_module.main)

@@ -1,0 +1,43 @@
+"""Print information about a topic"""
+
+from __future__ import annotations
+
+import argparse
+
+from avgen_ros2cli.api.options import add_node_arguments, lookup_timeout
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_node_arguments(parser)
+    parser.add_argument("topic_name", help="Name of the ROS topic to get info (e.g. '/chatter')")
+    parser.add_argument(
+        "--verbose",
+        "-v",
+        action="store_true",
+        help="Prints detailed information like the node name, node namespace, topic type, topic type hash, GUID, "
+        "and QoS Profile of the publishers and subscribers to this topic",
+    )
+
+
+def main(args: argparse.Namespace) -> str | None:
+    from avgen_ros2cli.api.graph import CliNode
+
+    with CliNode(args) as cli:
+        topic = cli.expand_topic(args.topic_name)
+        types = cli.wait_for_topic(topic, lookup_timeout(args))
+        if types is None:
+            return f"Unknown topic '{args.topic_name}'"
+        cli.settle()
+        if args.verbose:  # an endpoint's node name arrives a moment after the endpoint itself
+            cli.wait_for_endpoint_names(topic, lookup_timeout(args))
+        end = "\n\n" if args.verbose else "\n"
+        print(f"Type: {types[0] if len(types) == 1 else types}", end=end)
+        print(f"Publisher count: {cli.node.count_publishers(topic)}", end=end)
+        if args.verbose:
+            for info in cli.node.get_publishers_info_by_topic(topic):
+                print(info, end=end)
+        print(f"Subscription count: {cli.node.count_subscribers(topic)}", end=end)
+        if args.verbose:
+            for info in cli.node.get_subscriptions_info_by_topic(topic):
+                print(info, end=end)
+    return None
