@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
 from rosgraph import NodeProcess, Probe
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
@@ -25,7 +26,7 @@ MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
 def sim(tmp_path):
     node = NodeProcess("avgen_sim", "sim_node", "-p", "republish_after:=0.5", log_dir=tmp_path)
     probe = Probe("driver")
-    got: dict[str, list] = {"audio": [], "depth": [], "info": [], "odom": [], "status": [], "clock": []}
+    got: dict[str, list] = {"audio": [], "depth": [], "info": [], "odom": [], "status": [], "clock": [], "traj": []}
     n = probe.node
     n.create_subscription(BinauralAudio, "/avgen/audio", got["audio"].append, qos.SENSOR)
     n.create_subscription(Image, "/camera/depth/image_raw", got["depth"].append, qos.SENSOR)
@@ -33,6 +34,7 @@ def sim(tmp_path):
     n.create_subscription(Odometry, "/odom", got["odom"].append, qos.SENSOR)
     n.create_subscription(EpisodeStatus, "/avgen/episode", got["status"].append, qos.COMMAND)
     n.create_subscription(Clock, "/clock", got["clock"].append, qos.CLOCK)
+    n.create_subscription(PathMsg, "/avgen/trajectory", got["traj"].append, qos.COMMAND)
     action = n.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
     client = n.create_client(ResetEpisode, "/avgen/reset_episode")
     assert probe.spin_until(client.service_is_ready, 60.0), node.log()
@@ -95,6 +97,9 @@ def test_benchmark_episode_steps_on_current_actions_only(sim) -> None:
     assert final.reason in ("wrong_stop", "success") and final.step == 2
     assert list(final.actions) == [DiscreteAction.TURN_LEFT, DiscreteAction.STOP]
     assert 0.0 <= final.spl <= 1.0 and final.distance_to_goal > 0
+    # the trajectory (throttled for RViz) is always published at the last step: start + 2 steps
+    assert probe.spin_until(lambda: got["traj"] and convert.seconds(got["traj"][-1].header.stamp) == t0 + 2.0, 10.0)
+    assert len(got["traj"][-1].poses) == 3 and got["traj"][-1].header.frame_id == "odom"
 
 
 def test_bad_requests_are_answered_and_the_node_lives(sim) -> None:

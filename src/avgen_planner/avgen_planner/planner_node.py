@@ -35,6 +35,8 @@ from avgen_sim.ros import convert, qos
 from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
 from avgen_sim.ros.params import declare_config, startup_only, watch_config
 
+EPS = 1e-6  # s: the messages of one step carry equal stamps; this absorbs float rounding
+
 
 class PlannerNode(Node):
     def __init__(self) -> None:
@@ -53,6 +55,9 @@ class PlannerNode(Node):
         startup_only(self, ["frame_id", "sync.*"])
         self.pairing = Pairing(self.poses)
         self.episode_id = None
+        self.episode_start: float | None = None  # set by the first /avgen/episode (none on a robot)
+        self.status_stamp: float | None = None  # newest /avgen/episode stamp
+        self.deferred: tuple[float, OccupancyMap, np.ndarray] | None = None
         self.action_pub = self.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
         self.path_pub = self.create_publisher(Path, "/avgen/plan", qos.COMMAND)
         self.marker_pub = self.create_publisher(MarkerArray, "/avgen/waypoint_marker", qos.COMMAND)
@@ -72,11 +77,24 @@ class PlannerNode(Node):
         self.get_logger().info(f"decision parameters changed: {config}")
 
     def on_episode(self, msg: EpisodeStatus) -> None:
+        """Messages on different topics arrive in no guaranteed order: a step is acted on only
+        once the status of its stamp is in (see :meth:`step`), and a new episode forgets only what
+        is stamped before its start."""
+        t = convert.seconds(msg.header.stamp)
         if msg.episode_id != self.episode_id:
             self.episode_id = msg.episode_id
-            self.loop.reset()
-            self.poses.clear()
-            self.pairing.clear()
+            start = t - float(msg.step)  # one second of sim time per step
+            self.episode_start = start
+            if self.loop.last_stamp is None or self.loop.last_stamp < start - EPS:
+                self.loop.reset()
+            self.poses.drop_before(start - self.poses.tolerance)
+            self.pairing.drop_before(start - EPS)
+            if self.deferred is not None and self.deferred[0] < start - EPS:
+                self.deferred = None
+        self.status_stamp = t if self.status_stamp is None else max(self.status_stamp, t)
+        if self.deferred is not None and self.deferred[0] <= self.status_stamp + EPS:
+            ready, self.deferred = self.deferred, None
+            self.step(*ready)
 
     def on_odom(self, msg: Odometry) -> None:
         try:
@@ -104,6 +122,9 @@ class PlannerNode(Node):
             self.step(t, grid, p)
 
     def step(self, t: float, occupancy: OccupancyMap, pose: np.ndarray) -> None:
+        if self.episode_start is not None and (self.status_stamp is None or self.status_stamp < t - EPS):
+            self.deferred = (t, occupancy, pose)  # the episode of t is not known yet: wait for it
+            return
         self.publish(self.loop.on_step(t, occupancy, pose, time.monotonic()))
 
     def on_waypoint(self, msg: Waypoint) -> None:

@@ -74,6 +74,17 @@ class SimNode(Node):
         self.create_timer(0.05, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.last_publish = time.monotonic()
         self.republished = 0
+        self.traj = convert.GrowingPath()  # /avgen/trajectory of the current episode
+        # Markers and trajectory are for people (RViz, Foxglove): at most every visuals_period s of
+        # wall clock, and always at an episode's first and last step; they cost the loop ~1 ms a step.
+        self.visuals_period = float(self.declare_parameter("visuals_period", 0.1).value)
+        self.last_visuals = float("-inf")
+        watch_parameter(
+            self,
+            "visuals_period",
+            lambda v: setattr(self, "visuals_period", float(v)),
+            lambda v: None if v >= 0 else f"must be at least 0, got {v}",
+        )
         if start:
             split, _, index = start.partition("/")
             self.start(self.sim.episode_for("benchmark", split, int(index or 0)))
@@ -85,6 +96,7 @@ class SimNode(Node):
     # -- episodes ---------------------------------------------------------------------------------
     def start(self, episode) -> None:
         obs = self.sim.reset(episode)
+        self.traj = convert.GrowingPath()
         self.publish_scene()
         self.publish(obs)
         self.get_logger().info(
@@ -142,8 +154,11 @@ class SimNode(Node):
         self.pub_info.publish(convert.camera_info(self.sim.library.camera, t, self.camera_frame))
         self.pub_depth.publish(convert.depth_to_msg(obs.depth, t, self.camera_frame))
         self.pub_audio.publish(convert.audio_to_msg(obs.audio, self.sim.audio.sample_rate, t, self.base_frame))
-        self.publish_visuals(t)
-        self.last_publish = time.monotonic()
+        now = time.monotonic()
+        if not self.sim.running or self.sim.status.step == 0 or now - self.last_visuals >= self.visuals_period:
+            self.publish_visuals(t)
+            self.last_visuals = now
+        self.last_publish = now
 
     def publish_status(self) -> None:
         st = self.sim.status
@@ -205,7 +220,8 @@ class SimNode(Node):
             ]
         )
         self.pub_markers.publish(markers)
-        self.pub_traj.publish(convert.path_msg([to_odom(p) for p in self.sim.trajectory], t, self.odom_frame))
+        new = [to_odom(p) for p in self.sim.trajectory[len(self.traj) :]]
+        self.pub_traj.publish(self.traj.extend(new, t, self.odom_frame))
 
 
 def main(argv: list[str] | None = None) -> int:
