@@ -2,7 +2,8 @@
 
   ros2 run avgen_bringup benchmark --checkpoint av_wan --episodes 4
 
-Prints JSON: ``loop_steps_per_second`` (steady state, low-level steps per wall second between
+A warm-up episode (seeded random, until the loop answers its first step) comes first and is not
+timed. Prints JSON: ``loop_steps_per_second`` (steady state, low-level steps per wall second between
 consecutive steps), ``episode_steps_per_second`` (steps / episode wall time, resets included),
 ``p99_latency_ms`` (from the last observation message of a step to the action that answers it,
 as ``observation_to_action``) and ``stages`` (count, mean, p50, p99, max per stage of the loop, see
@@ -31,6 +32,7 @@ from avgen_bringup.stack import expected_topics, node_specs, parse_overrides
 from avgen_bringup.supervisor import Supervisor
 from avgen_bringup.timing import STAGES, stage_latencies, steps_per_second
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, Waypoint
+from avgen_msgs.srv import ResetEpisode
 from avgen_policy.checkpoint import load
 from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS
@@ -80,6 +82,21 @@ class Observer:
         return on_message
 
 
+def warm_up(client: EpisodeClient, observer: Observer, timeout: float, tick=None) -> bool:
+    """One seeded random episode until the loop has answered its first step. The very first
+    messages after discovery can miss a reader that the publisher has not matched yet and come
+    again only with the sim's re-publication a second later: a start-up cost, not the loop's.
+    Returns whether the loop answered in time; the timed episodes start fresh after it."""
+    observer.recording = True
+    future = client.reset_client.call_async(ResetEpisode.Request(mode=ResetEpisode.Request.MODE_RANDOM, seed=1))
+    ok = client.spin_until(future.done, timeout, tick) and future.result().success
+    ok = ok and client.spin_until(lambda: bool(observer.arrivals["/avgen/action"]), timeout, tick)
+    observer.recording = False
+    for seen in observer.arrivals.values():
+        seen.clear()
+    return ok
+
+
 @tool
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
@@ -115,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
         missing = client.wait_for_graph(expected_topics(waypoints), 90.0, supervisor.poll)
         if missing:
             raise AvgenError(f"the graph did not come up: missing {', '.join(missing)} (see {out / 'logs'})")
+        if not warm_up(client, observer, 30.0, supervisor.poll):
+            print("warm-up: the loop did not answer a first step within 30 s; timing anyway", file=sys.stderr)
         observer.recording = True
         steps, wall, rows = 0, 0.0, []
         for i in range(args.episodes):
