@@ -99,6 +99,7 @@ class Trainer:
         self.elapsed = 0.0
         self.best_spl = -1.0
         self.best_score: tuple[float, float, float] | None = None
+        self.validate_at_end = True  # the benchmark times updates only
         self.episodes_done = 0
         self.recent: deque[dict] = deque(maxlen=50)
         if resume:
@@ -252,7 +253,7 @@ class Trainer:
             last_stats = row
             n = self.ppo.update_count
             out_of_time = cfg.train.max_minutes > 0 and self.elapsed > 60 * cfg.train.max_minutes
-            if n % cfg.train.val_every == 0 or n == total or out_of_time:
+            if n % cfg.train.val_every == 0 or (n == total and self.validate_at_end) or out_of_time:
                 val = self.validate()
                 self._csv(
                     "val.csv",

@@ -1,7 +1,9 @@
 """Measure training throughput (rollout + PPO updates, end to end) of the cpu presets; JSON out.
 
 ``decisions_per_second`` counts policy decisions: waypoints for AV-WaN / AV-GeN, low-level
-actions for AV-NAV. The first updates (scene generation, cold caches) are excluded.
+actions for AV-NAV, over rollouts and PPO updates (validation, which a training run adds every
+``val_every`` updates, is not timed). The first updates (scene generation, cold caches) are
+excluded. One process; ``train --nproc N`` runs N such processes.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load_config(name, args.preset, {"train": {"val_every": 10**9, "checkpoint_every": 10**9}})
         with tempfile.TemporaryDirectory() as tmp:
             trainer = Trainer(cfg, tmp, progress=False, max_updates=args.warmup)
+            trainer.validate_at_end = False  # rollouts and PPO updates only, no validation episodes
             trainer.run()
             d0, t0 = trainer.decisions, time.monotonic()
             trainer.max_updates = args.warmup + args.updates
