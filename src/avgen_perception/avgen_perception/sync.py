@@ -217,3 +217,40 @@ class MapFeed:
         self.oldest = t if self.oldest is None else min(self.oldest, t)
         self.latest = t
         self.publish(t)
+
+
+class EpisodeGate:
+    """Which episode a stamp belongs to, from the /avgen/episode statuses (ROS-free).
+
+    The simulator publishes its status first at every step, yet messages on different topics
+    arrive in no guaranteed order, so a node can hold the sensors of a new episode's first step
+    before it hears of the episode. Nodes whose state is per episode (the planner's waypoint, the
+    policy's GRU state) act on a stamp only when :meth:`known` says its episode is known. Without
+    statuses (a real robot, a bag without /avgen/episode) every stamp is known at once.
+    """
+
+    EPS = 1e-6  # s: the messages of one step carry equal stamps; this absorbs float rounding
+
+    def __init__(self, seconds_per_step: float = 1.0) -> None:
+        self.seconds_per_step = seconds_per_step
+        self.episode_id: str | None = None
+        self.start: float | None = None  # first stamp of the current episode
+        self.newest: float | None = None  # newest status stamp
+
+    def status(self, episode_id: str, stamp: float, step: int) -> float | None:
+        """Record a status (``step`` actions into its episode); returns the start stamp of a
+        newly announced episode, else None."""
+        started = None
+        if episode_id != self.episode_id:
+            self.episode_id = episode_id
+            self.start = started = stamp - step * self.seconds_per_step
+        self.newest = stamp if self.newest is None else max(self.newest, stamp)
+        return started
+
+    def known(self, t: float) -> bool:
+        """Whether the episode of stamp ``t`` is known."""
+        return self.start is None or (self.newest is not None and self.newest >= t - self.EPS)
+
+    def before_start(self, t: float) -> bool:
+        """Whether stamp ``t`` precedes the current episode (data of an earlier one)."""
+        return self.start is not None and t < self.start - self.EPS

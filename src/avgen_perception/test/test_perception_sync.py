@@ -131,3 +131,17 @@ def test_an_odometry_jump_starts_a_new_map_and_forgets_the_integrated_stamps():
     feed.pose(0.0, np.zeros(3))  # time went back (a bag looped): the same stamps are new again
     feed.observation(0.0, 4.0)
     assert m.seen == [4.0]
+
+
+def test_episode_gate_holds_stamps_until_their_episode_is_announced() -> None:
+    from avgen_perception.sync import EpisodeGate
+
+    gate = EpisodeGate()
+    assert gate.known(5.0) and not gate.before_start(0.0)  # no statuses (a robot): act at once
+    assert gate.status("a", 10.0, 0) == 10.0  # a new episode starting at t = 10
+    assert gate.status("a", 12.0, 2) is None  # the same episode, two steps later
+    assert gate.known(12.0) and not gate.known(13.0)  # t = 13 arrived before its status
+    assert gate.before_start(9.0) and not gate.before_start(10.0)
+    # a status first seen mid-episode still gives the episode's start (one second per step)
+    assert gate.status("b", 20.0, 3) == 17.0
+    assert gate.known(13.0) and gate.before_start(16.0) and not gate.before_start(17.0)

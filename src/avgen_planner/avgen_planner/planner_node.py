@@ -28,14 +28,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from avgen_msgs.msg import DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
 from avgen_perception.occupancy import OccupancyMap
-from avgen_perception.sync import Pairing, PoseBuffer
+from avgen_perception.sync import EpisodeGate, Pairing, PoseBuffer
 from avgen_planner.decision import DecisionConfig, DecisionLoop, Output
 from avgen_planner.planner import PlannerConfig
 from avgen_sim.ros import convert, qos
 from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
 from avgen_sim.ros.params import declare_config, startup_only, watch_config
-
-EPS = 1e-6  # s: the messages of one step carry equal stamps; this absorbs float rounding
 
 
 class PlannerNode(Node):
@@ -54,9 +52,7 @@ class PlannerNode(Node):
         watch_config(self, "decision", lambda: self.loop.config, self.on_decision_config)
         startup_only(self, ["frame_id", "sync.*"])
         self.pairing = Pairing(self.poses)
-        self.episode_id = None
-        self.episode_start: float | None = None  # set by the first /avgen/episode (none on a robot)
-        self.status_stamp: float | None = None  # newest /avgen/episode stamp
+        self.gate = EpisodeGate()
         self.deferred: tuple[float, OccupancyMap, np.ndarray] | None = None
         self.action_pub = self.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
         self.path_pub = self.create_publisher(Path, "/avgen/plan", qos.COMMAND)
@@ -81,18 +77,16 @@ class PlannerNode(Node):
         once the status of its stamp is in (see :meth:`step`), and a new episode forgets only what
         is stamped before its start."""
         t = convert.seconds(msg.header.stamp)
-        if msg.episode_id != self.episode_id:
-            self.episode_id = msg.episode_id
-            start = t - float(msg.step)  # one second of sim time per step
-            self.episode_start = start
-            if self.loop.last_stamp is None or self.loop.last_stamp < start - EPS:
+        start = self.gate.status(msg.episode_id, t, msg.step)
+        if start is not None:
+            gone = self.gate.before_start
+            if self.loop.last_stamp is None or gone(self.loop.last_stamp):
                 self.loop.reset()
             self.poses.drop_before(start - self.poses.tolerance)
-            self.pairing.drop_before(start - EPS)
-            if self.deferred is not None and self.deferred[0] < start - EPS:
+            self.pairing.drop_before(start - EpisodeGate.EPS)
+            if self.deferred is not None and gone(self.deferred[0]):
                 self.deferred = None
-        self.status_stamp = t if self.status_stamp is None else max(self.status_stamp, t)
-        if self.deferred is not None and self.deferred[0] <= self.status_stamp + EPS:
+        if self.deferred is not None and self.gate.known(self.deferred[0]):
             ready, self.deferred = self.deferred, None
             self.step(*ready)
 
@@ -122,7 +116,7 @@ class PlannerNode(Node):
             self.step(t, grid, p)
 
     def step(self, t: float, occupancy: OccupancyMap, pose: np.ndarray) -> None:
-        if self.episode_start is not None and (self.status_stamp is None or self.status_stamp < t - EPS):
+        if not self.gate.known(t):
             self.deferred = (t, occupancy, pose)  # the episode of t is not known yet: wait for it
             return
         self.publish(self.loop.on_step(t, occupancy, pose, time.monotonic()))

@@ -31,12 +31,12 @@ from sensor_msgs.msg import Image
 
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
 from avgen_perception.occupancy import OccupancyMap
+from avgen_perception.sync import EpisodeGate
 from avgen_policy.runner import PolicyRunner
 from avgen_sim.ros import convert, qos
 from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
 
 KEEP_S = 5.0  # seconds of messages kept per stream
-EPS = 1e-6  # s: the messages of one step carry equal stamps; this absorbs float rounding
 
 
 class PolicyNode(Node):
@@ -55,9 +55,8 @@ class PolicyNode(Node):
             "occupancy": {},
             "acoustic": {},
             "depth": {},
-            "status": {},
         }
-        self.episode_start: float | None = None
+        self.gate = EpisodeGate()
         self.pending: DecisionRequest | None = None
         self.answers: dict[tuple[int, float], Waypoint] = {}  # (request id, stamp) -> answer
         self.actions: dict[float, DiscreteAction] = {}
@@ -84,29 +83,26 @@ class PolicyNode(Node):
             del stream[old]
         if self.runner.waypoints:
             self._decide_waypoint()
-        elif name in ("audio", "depth", "status"):
+        elif name in ("audio", "depth"):
             self._decide_action(t, again)
 
     def on_episode(self, msg: EpisodeStatus) -> None:
         t = convert.seconds(msg.header.stamp)
-        if msg.episode_id != self.runner.episode:
-            start = t - float(msg.step)  # one second of sim time per step
+        start = self.gate.status(msg.episode_id, t, msg.step)
+        if start is not None:  # a new episode: forget only what is stamped before its start
             self.runner.new_episode(msg.episode_id)
-            self.episode_start = start
-            old = start - EPS
-            if self.pending is not None and convert.seconds(self.pending.header.stamp) < old:
+            gone = self.gate.before_start
+            if self.pending is not None and gone(convert.seconds(self.pending.header.stamp)):
                 self.pending = None
-            self.answers = {k: v for k, v in self.answers.items() if k[1] >= old}
-            self.actions = {k: v for k, v in self.actions.items() if k >= old}
+            self.answers = {k: v for k, v in self.answers.items() if not gone(k[1])}
+            self.actions = {k: v for k, v in self.actions.items() if not gone(k)}
             for stream in self.streams.values():
-                for stamp in [k for k in stream if k < old]:
+                for stamp in [k for k in stream if gone(k)]:
                     del stream[stamp]
-        self._keep("status", msg.header.stamp, msg.episode_id)
-
-    def _episode_known(self, t: float) -> bool:
-        """Whether the episode of stamp ``t`` is known (always, without /avgen/episode)."""
-        status = self.streams["status"]
-        return self.episode_start is None or any(k >= t - EPS for k in status)
+        if self.runner.waypoints:  # a decision may have waited for this status
+            self._decide_waypoint()
+        else:
+            self._decide_action(t, False)
 
     def on_audio(self, msg: BinauralAudio) -> None:
         try:
@@ -156,7 +152,7 @@ class PolicyNode(Node):
             return
         t = convert.seconds(req.header.stamp)
         s = self.streams
-        if not all(t in s[k] for k in ("audio", "odom", "occupancy", "acoustic")) or not self._episode_known(t):
+        if not all(t in s[k] for k in ("audio", "odom", "occupancy", "acoustic")) or not self.gate.known(t):
             return  # not everything of that step has arrived yet
         pose = s["odom"][t]
         values, resolution = s["acoustic"][t]
@@ -190,7 +186,7 @@ class PolicyNode(Node):
             if again:  # the sim published this step again: the action was lost
                 self.pub.publish(self.actions[t])
             return
-        if t not in s["audio"] or t not in s["depth"] or not self._episode_known(t):
+        if t not in s["audio"] or t not in s["depth"] or not self.gate.known(t):
             return
         obs = self.runner.observation(s["audio"][t], None, depth=s["depth"][t])
         d = self.runner.decide(obs, None)
