@@ -119,6 +119,9 @@ def echo(args: argparse.Namespace) -> str | None:
         if msg_type is None:
             print(f"WARNING: topic [{args.topic_name}] does not appear to be published yet")
             raise RuntimeError("Could not determine the type for the passed topic")
+        # A topic can be known from another reader (a second echo) before its publishers are:
+        # wait for a publisher, so its QoS (transient local for latched maps) decides ours.
+        cli.spin_until(lambda: bool(cli.node.get_publishers_info_by_topic(topic)), lookup_timeout(args))
         qos = choose_subscription_qos(cli, topic, args)
         events = None if args.no_lost_messages else SubscriptionEventCallbacks(message_lost=_message_lost)
         try:
