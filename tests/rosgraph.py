@@ -22,18 +22,11 @@ ROS2 = ROOT / "tools" / "bin" / "ros2"
 CONFIG = ROOT / "install" / "avgen_bringup" / "share" / "avgen_bringup" / "config"
 
 
-class NodeProcess:
-    """A node started exactly as a user does: ``ros2 run <pkg> <exe> --ros-args ...``."""
+class LoggedProcess:
+    """A command in its own process group, its output in a log file (read back on failures)."""
 
-    def __init__(
-        self, package: str, executable: str, *ros_args: str, params: bool = True, log_dir: Path | None = None
-    ) -> None:
-        args = [str(ROS2), "run", package, executable, "--ros-args"]
-        if params and (CONFIG / f"{executable}.yaml").exists():
-            args += ["--params-file", str(CONFIG / f"{executable}.yaml")]
-        args += list(ros_args)
-        self.name = executable
-        self.log_path = (log_dir or Path("/tmp")) / f"{executable}-{os.getpid()}-{time.monotonic_ns()}.log"
+    def __init__(self, args: list[str], log_path: Path) -> None:
+        self.log_path = log_path
         self._log = open(self.log_path, "w")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(args, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
 
@@ -45,9 +38,10 @@ class NodeProcess:
             self._log.flush()
         return self.log_path.read_text()
 
-    def stop(self, timeout: float = 10.0) -> int:
+    def stop(self, timeout: float = 10.0, sig: int = signal.SIGINT) -> int:
+        """``sig`` to the whole group (as Ctrl-C), SIGKILL after ``timeout`` s; the exit code."""
         if self.alive():
-            os.killpg(self.proc.pid, signal.SIGINT)
+            os.killpg(self.proc.pid, sig)
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
@@ -55,6 +49,20 @@ class NodeProcess:
                 self.proc.wait()
         self._log.close()
         return self.proc.returncode
+
+
+class NodeProcess(LoggedProcess):
+    """A node started exactly as a user does: ``ros2 run <pkg> <exe> --ros-args ...``."""
+
+    def __init__(
+        self, package: str, executable: str, *ros_args: str, params: bool = True, log_dir: Path | None = None
+    ) -> None:
+        args = [str(ROS2), "run", package, executable, "--ros-args"]
+        if params and (CONFIG / f"{executable}.yaml").exists():
+            args += ["--params-file", str(CONFIG / f"{executable}.yaml")]
+        args += list(ros_args)
+        self.name = executable
+        super().__init__(args, (log_dir or Path("/tmp")) / f"{executable}-{os.getpid()}-{time.monotonic_ns()}.log")
 
 
 class Probe:

@@ -30,7 +30,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosgraph import NodeProcess, Probe
+from rosgraph import LoggedProcess, NodeProcess, Probe
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
 from std_msgs.msg import String
@@ -82,20 +82,11 @@ def wait_for(condition, timeout: float, what: str, step: float = 0.05) -> None:
     assert condition(), f"timed out after {timeout:.0f} s waiting for {what}"
 
 
-class Recorder:
+class Recorder(LoggedProcess):
     """`ros2 bag record` as a process; its log tells when it has subscribed."""
 
     def __init__(self, *args: str, log: Path) -> None:
-        self.log_path = log
-        self._log = open(log, "w")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen(
-            [str(ROS2), "bag", "record", *args], stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
-        )
-
-    def log(self) -> str:
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text()
+        super().__init__([str(ROS2), "bag", "record", *args], log)
 
     def wait_subscribed(self, topics, timeout: float = 60.0) -> None:
         wait_for(
@@ -105,16 +96,8 @@ class Recorder:
         )
         assert self.proc.poll() is None, self.log()
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 30.0) -> int:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait()
-        self._log.close()
-        return self.proc.returncode
+    def stop(self, timeout: float = 30.0, sig: int = signal.SIGINT) -> int:
+        return super().stop(timeout, sig)
 
 
 @dataclass
