@@ -21,8 +21,12 @@ presets:
     # go. With the SoundSpaces reward alone (0.25 per metre, nothing for a wrong STOP) every cpu run we made
     # collapsed within 30 updates to stopping after a few decisions (measured: episodes per update rising
     # from 4 to 60, SR 0). Evaluation uses the fixed benchmark episodes, uncapped, and reports the metrics only.
+    # 4 minibatches (2 envs each), 16 gradient steps per update: with 1 minibatch the policy moved by an
+    # approx_kl of 0.0005-0.002 per update with no clipped samples, and was still near uniform after 175
+    # updates; with 4 the approx_kl is 0.005-0.012 and 8-17 % of the samples are clipped (av_wan, updates
+    # 12-36). 400 updates and validation every 100 fit 45 minutes with two runs sharing the 2 cores.
     env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 12.0, distance_reward_scale: 1.0,
           wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 64}
-    ppo: {num_envs: 8, num_steps: 32, updates: 400, lr: 7.0e-4, clip: 0.2}
-    train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, max_minutes: 45}
+    ppo: {num_envs: 8, num_steps: 32, updates: 400, lr: 7.0e-4, clip: 0.2, minibatches: 4}
+    train: {val_every: 100, val_episodes: 50, checkpoint_every: 25, max_minutes: 45}
