@@ -291,15 +291,26 @@ class OccupancyMap:
     def update(self, depth: np.ndarray, pose: tuple[float, float, float]) -> None:
         """Fuse one depth image (H, W) or (H, W, 1) taken at odometry pose (x, y, yaw)."""
         cfg = self.config
-        pts = self.points_in_odom(depth, pose)
-        row, col = self.world_to_cell(pts[0], pts[1])
+        px, py, yaw = _check_pose(pose)
+        fwd, left, up = self.projector.points(depth)
         lo, hi = cfg.obstacle_band
-        # Points above the band (ceiling, wall cabinets) say nothing about the floor plan below them.
-        keep = self.inside(row, col) & (pts[2] <= hi)
+        # Points above the band (ceiling, wall cabinets) say nothing about the floor plan below them;
+        # dropping them first leaves less to transform. The arithmetic is points_in_odom's and
+        # world_to_cell's, in float64, so the cells are the same.
+        up = up.astype(np.float64)
+        low = up <= hi
+        fwd, left, up = fwd[low].astype(np.float64), left[low].astype(np.float64), up[low]
+        c, s = np.cos(yaw), np.sin(yaw)
+        ox, oy = cfg.origin
+        res = cfg.cell_size
+        col = np.floor((px + c * fwd - s * left - ox) / res).astype(np.int64)
+        row = np.floor((py + s * fwd + c * left - oy) / res).astype(np.int64)
+        keep = self.inside(row, col)
         self.updates += 1
-        if not keep.any():
+        if not keep.all():
+            row, col, up = row[keep], col[keep], up[keep]
+        if not len(row):
             return
-        row, col, up = row[keep], col[keep], pts[2][keep]
         r0, r1 = int(row.min()), int(row.max()) + 1
         c0, c1 = int(col.min()), int(col.max()) + 1
         h, w = r1 - r0, c1 - c0

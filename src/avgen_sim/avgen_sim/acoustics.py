@@ -28,6 +28,7 @@ computed lazily for the poses an agent visits. The RIR is in linear amplitude re
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -44,6 +45,14 @@ from avgen_sim.hrtf import SofaHRTF, SphericalHead
 from avgen_sim.scene import FURNITURE, WALL, Scene
 
 BANDS = (125.0, 250.0, 500.0, 1000.0, 2000.0, 4000.0)  # octave bands [Hz]
+
+
+@functools.lru_cache(maxsize=64)
+def _band_filter(band: float, sample_rate: int) -> np.ndarray:
+    """Second-order sections of the octave band filter (designing one costs about 1 ms, and every
+    room's reverberant tail needs all six)."""
+    lo, hi = band / np.sqrt(2), min(band * np.sqrt(2), 0.49 * sample_rate)
+    return signal.butter(2, [lo, hi], btype="band", fs=sample_rate, output="sos")
 
 
 @dataclass(frozen=True)
@@ -326,9 +335,7 @@ class AcousticScene:
         t = np.arange(n) / fs
         tail = np.zeros((2, n))
         for band, t60_b in zip(BANDS, t60, strict=True):
-            lo, hi = band / np.sqrt(2), min(band * np.sqrt(2), 0.49 * fs)
-            sos = signal.butter(2, [lo, hi], btype="band", fs=fs, output="sos")
-            noise = signal.sosfilt(sos, rng.standard_normal((2, n + 512)), axis=1)[:, 512:]
+            noise = signal.sosfilt(_band_filter(band, fs), rng.standard_normal((2, n + 512)), axis=1)[:, 512:]
             noise /= np.sqrt(np.mean(noise**2, axis=1, keepdims=True))
             tail += noise * np.exp(-6.908 * t / t60_b)[None, :]
         tail = (tail / np.sqrt(np.sum(tail**2, axis=1, keepdims=True))).astype(np.float32)

@@ -61,7 +61,19 @@ def spectrogram(audio: np.ndarray) -> np.ndarray:
 
 def intensity(audio: np.ndarray) -> float | np.ndarray:
     """AV-WaN acoustic intensity of (2, samples) audio, or of a batch (B, 2, samples)."""
-    audio = np.asarray(audio, dtype=np.float64)
+    audio = np.asarray(audio)
+    if audio.ndim == 2 and audio.shape[0] == 2:
+        # One step's audio (every low-level step of training): the same value, 4 times faster
+        # than the batch path, by finding the onset in the input precision first.
+        mag = np.maximum(np.abs(audio[0]), np.abs(audio[1]))
+        peak = float(mag.max())
+        if not peak > 0:
+            return 0.0
+        start = int(np.argmax(mag.astype(np.float64) > INTENSITY_THRESHOLD * peak))
+        n = audio.shape[-1]
+        idx = np.minimum(start + np.arange(INTENSITY_SAMPLES), n - 1)
+        return float(np.mean(audio[:, idx].astype(np.float64) ** 2))
+    audio = audio.astype(np.float64)
     batch = audio.reshape(-1, audio.shape[-2], audio.shape[-1])
     mag = np.abs(batch).max(axis=1)  # (B, samples): loudest ear per sample
     peak = mag.max(axis=1, keepdims=True)

@@ -95,6 +95,18 @@ def test_intensity_is_av_wan_mean_square_after_onset():
     assert intensity(np.zeros((2, 100))) == 0.0
 
 
+def test_intensity_of_one_step_matches_the_batch_path():
+    """The single-step fast path and the batch path are one definition (to rounding)."""
+    rng = np.random.default_rng(4)
+    for k in range(40):
+        decay = np.exp(-np.arange(16000) / rng.uniform(200, 9000))
+        audio = (rng.standard_normal((2, 16000)) * decay).astype(np.float32)
+        audio[:, : rng.integers(0, 16000)] = 0.0
+        if k == 0:
+            audio[:, :15950] = 0.0  # onset in the last 150 samples: the window repeats the last sample
+        assert intensity(audio) == pytest.approx(float(intensity(audio[None])[0]), rel=1e-12, abs=0.0)
+
+
 def brute_force_steady(clip: np.ndarray, rir: np.ndarray, samples: int) -> np.ndarray:
     """A 1 s clip looped for long enough that the RIR has fully built up, then one second of it."""
     reps = int(np.ceil(rir.shape[1] / samples)) + 2
