@@ -46,6 +46,7 @@ def waypoint_env_config(config: AgentConfig) -> WaypointEnvConfig:
         max_steps=e.max_steps,
         map_crop=e.map_crop,
         map_pool=e.map_pool,
+        depth_cache=e.depth_cache,
     )
 
 
@@ -89,6 +90,7 @@ def build_env(
             augmenter,
             alternatives,
             autoreset,
+            config.env.depth_cache,
         )
     return WaypointEnv(
         library, episodes, num_envs, waypoint_env_config(config), audio, augmenter, alternatives, autoreset

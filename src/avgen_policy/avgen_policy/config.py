@@ -37,6 +37,9 @@ class EnvSetup:
     wrong_stop_distance_scale: float = 0.0  # SoundSpaces: 0; per metre still to go at a wrong STOP
     map_crop: int = 200  # geometric crop side [cells of 0.1 m]
     map_pool: int = 1  # max-pool factor before the network (cpu preset: 3 -> 64 x 64)
+    # Depth images cached per process (64 KB each, allocated as used): the 59 training scenes have about
+    # 26,000 (node, heading) poses, so a run renders each once.
+    depth_cache: int = 32768
 
 
 @dataclass(frozen=True)

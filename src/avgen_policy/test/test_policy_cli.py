@@ -141,3 +141,14 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     assert card["commands"][0] == "ros2 run avgen_policy train --config av_wan --out somewhere"
     assert "| test_unheard | 2 |" in (tmp_path / "tiny.md").read_text()
     assert_clear_failure(run("ship_model", "--run", str(tmp_path / "nothing"), "--name", "x"), "no best.pt or last.pt")
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--nproc", "0"], "--nproc and --updates must be at least 1"),
+        (["--configs", "av_wam"], "unknown config 'av_wam'"),
+    ],
+)
+def test_benchmark_rejects_bad_arguments(args: list[str], needle: str) -> None:
+    assert_clear_failure(run("benchmark", *args), needle)
