@@ -152,3 +152,15 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
 )
 def test_benchmark_rejects_bad_arguments(args: list[str], needle: str) -> None:
     assert_clear_failure(run("benchmark", *args), needle)
+
+
+def test_set_reads_numbers_as_a_user_writes_them():
+    from avgen_policy.tools.train import parse_set
+
+    got = parse_set(["ppo.lr=7e-4", "ppo.clip=0.2", "ppo.updates=10", "env.onset_mode=steady", "afso.enabled=false"])
+    assert got == {
+        "ppo": {"lr": 7e-4, "clip": 0.2, "updates": 10},
+        "env": {"onset_mode": "steady"},
+        "afso": {"enabled": False},
+    }
+    assert load_config("av_wan", "cpu", parse_set(["ppo.lr=3e-4"])).ppo.lr == 3e-4

@@ -37,8 +37,20 @@ def parse_set(items: list[str]) -> dict:
         parts = key.split(".")
         for p in parts[:-1]:
             node = node.setdefault(p, {})
-        node[parts[-1]] = yaml.safe_load(value)
+        node[parts[-1]] = _scalar(value)
     return out
+
+
+def _scalar(text: str):
+    """A --set value as YAML, except that ``7e-4`` is the number a user means (YAML 1.1, which
+    PyYAML reads, takes an exponent without a dot for a string)."""
+    value = yaml.safe_load(text)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            pass
+    return value
 
 
 @tool
