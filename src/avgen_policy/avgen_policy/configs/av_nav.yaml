@@ -11,8 +11,12 @@ presets:
     model: {hidden: 512, map_size: 200}
     ppo: {num_envs: 10, num_steps: 150, updates: 40000}
     train: {val_every: 200, val_episodes: 500, checkpoint_every: 100}
-  cpu:  # the 2-core development machine: at most 45 minutes; the wrong-STOP term as av_wan's cpu preset says
+  cpu:
+    # The 2-core development machine: at most 45 minutes; the wrong-STOP term as av_wan's cpu preset says.
+    # 4 minibatches, lr 7e-4 and clip 0.2 (both decayed): with the paper's 1 minibatch, lr 2.5e-4 and clip
+    # 0.1 the policy moved by an approx_kl of about 1e-4 per update and never clipped a sample in 255
+    # updates; with these the approx_kl is 0.001-0.007 and 1-12 % of the samples are clipped (updates 1-8).
     env: {num_scenes: 59, map_crop: 200, map_pool: 1, max_geodesic: 12.0, wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 200}
-    ppo: {num_envs: 8, num_steps: 64, updates: 300}
+    ppo: {num_envs: 8, num_steps: 64, updates: 300, minibatches: 4, lr: 7.0e-4, clip: 0.2}
     train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, max_minutes: 45}
