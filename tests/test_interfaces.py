@@ -167,3 +167,19 @@ def test_growing_path_appends_only_new_poses() -> None:
         convert.path_msg([(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)], convert.stamp(4.0), "odom").poses[2].pose
         == msg.poses[2].pose
     )
+
+
+def test_stamped_pose_warns_and_drops_bad_odometry() -> None:
+    from builtin_interfaces.msg import Time
+    from nav_msgs.msg import Odometry
+
+    from avgen_sim.ros import convert
+
+    warnings: list[str] = []
+    msg = convert.pose_to_odom((1.0, -2.0, 0.5), Time(sec=3, nanosec=500_000_000))
+    stamp, pose = convert.stamped_pose(msg, warnings.append)
+    assert stamp == 3.5 and np.allclose(pose, [1.0, -2.0, 0.5]) and not warnings
+    bad = Odometry()
+    bad.pose.pose.position.x = float("nan")
+    assert convert.stamped_pose(bad, warnings.append) is None
+    assert warnings == ["odometry dropped: odometry pose contains NaN or Inf"]

@@ -50,12 +50,8 @@ class AcousticNode(Node):
             self.feed.new_episode(convert.seconds(msg.header.stamp))
 
     def on_odom(self, msg: Odometry) -> None:
-        try:
-            pose = convert.odom_to_pose(msg)
-        except ValueError as exc:
-            self.warn(f"odometry dropped: {exc}")
-            return
-        if self.feed.pose(convert.seconds(msg.header.stamp), pose):
+        stamped = convert.stamped_pose(msg, self.warn)
+        if stamped is not None and self.feed.pose(*stamped):
             self.warn("odometry jumped (new episode, relocalisation or time reset): starting a new map")
 
     def on_audio(self, msg: BinauralAudio) -> None:

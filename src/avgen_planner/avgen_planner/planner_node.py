@@ -91,12 +91,10 @@ class PlannerNode(Node):
             self.step(*ready)
 
     def on_odom(self, msg: Odometry) -> None:
-        try:
-            pose = convert.odom_to_pose(msg)
-        except ValueError as exc:
-            self.warn(f"odometry dropped: {exc}")
+        stamped = convert.stamped_pose(msg, self.warn)
+        if stamped is None:
             return
-        if self.poses.push(convert.seconds(msg.header.stamp), pose):
+        if self.poses.push(*stamped):
             self.warn("odometry jumped: forgetting the current waypoint")
             self.loop.reset()
         for t, grid, p in self.pairing.pose_arrived():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import array
 import math
+from collections.abc import Callable
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -127,6 +128,16 @@ def odom_to_pose(msg: Odometry) -> np.ndarray:
     if not np.isfinite(pose).all():
         raise ValueError("odometry pose contains NaN or Inf")
     return pose
+
+
+def stamped_pose(msg: Odometry, warn: Callable[[str], None]) -> tuple[float, np.ndarray] | None:
+    """(stamp [s], pose) of an odometry message, or None after a warning when it is unusable: the
+    odometry handler of every node that fuses poses (a bad message must not stop the node)."""
+    try:
+        return seconds(msg.header.stamp), odom_to_pose(msg)
+    except ValueError as exc:
+        warn(f"odometry dropped: {exc}")
+        return None
 
 
 # -- grids ---------------------------------------------------------------------------------------
