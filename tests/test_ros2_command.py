@@ -162,3 +162,28 @@ def test_a_real_ros2cli_on_path_is_never_shadowed(tmp_path: Path):
         timeout=30,
     )
     assert result.stdout.strip() == str(ROS2)
+
+
+def test_run_passes_sigterm_on_to_the_executable(tmp_path: Path):
+    """`kill` of `ros2 run` must not leave the executable running on its own."""
+    import signal
+    import time
+
+    pidfile = tmp_path / "pid"
+    script = tmp_path / "sleeper.py"  # stands in for a long-running executable (a node, a training run)
+    script.write_text(f"import os, time\nopen({str(pidfile)!r}, 'w').write(str(os.getpid()))\ntime.sleep(120)\n")
+    sleeper = f"python3 {script}"
+    wrapper = subprocess.Popen([str(ROS2), "run", "--prefix", sleeper, "avgen_bringup", "doctor"])
+    try:
+        deadline = time.monotonic() + 30
+        while not (pidfile.exists() and pidfile.read_text()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        child = int(pidfile.read_text())
+        wrapper.send_signal(signal.SIGTERM)
+        assert wrapper.wait(timeout=30) == 128 + signal.SIGTERM
+        deadline = time.monotonic() + 10
+        while Path(f"/proc/{child}").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not Path(f"/proc/{child}").exists(), "the executable outlived ros2 run"
+    finally:
+        wrapper.kill()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import signal
 import subprocess
 
 from avgen_ros2cli.api.packages import MultipleExecutables, PackageNotFound, executable_path
@@ -31,10 +32,20 @@ def main(args: argparse.Namespace) -> int | str:
         return "No executable found"
     cmd = (shlex.split(args.prefix) if args.prefix else []) + [path] + list(args.argv)
     process = subprocess.Popen(cmd)
+
+    def forward(signum: int, _frame) -> None:
+        # `kill <pid of ros2 run>` (SIGTERM) or a closed terminal (SIGHUP) reaches only this
+        # process: pass it on, or the executable (a node, a training run) is left running alone.
+        if process.poll() is None:
+            process.send_signal(signum)
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, forward)
     while True:
         try:
-            return process.wait()
+            code = process.wait()
         except KeyboardInterrupt:
             # As ros2cli: the child got the same SIGINT (same process group); do not send it a
             # second one, which would interrupt its clean shutdown. Wait until it has finished.
             continue
+        return 128 - code if code < 0 else code  # killed by signal N: exit status 128 + N, as a shell reports
