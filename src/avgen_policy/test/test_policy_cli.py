@@ -139,7 +139,9 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
         m = card["evaluation"][split]
         assert m["episodes"] == 2 and 0.0 <= m["sr"]["ci95"][0] <= m["sr"]["mean"] <= m["sr"]["ci95"][1]
     assert card["commands"][0] == "ros2 run avgen_policy train --config av_wan --out somewhere"
-    assert "| test_unheard | 2 |" in (tmp_path / "tiny.md").read_text()
+    md = (tmp_path / "tiny.md").read_text()
+    assert "| test_unheard | 2 |" in md
+    assert "- PPO: 8 envs x 32 steps per update and process, 4 epochs x 4 minibatches, lr 0.0007 and clip 0.2" in md
     assert_clear_failure(run("ship_model", "--run", str(tmp_path / "nothing"), "--name", "x"), "no best.pt or last.pt")
 
 

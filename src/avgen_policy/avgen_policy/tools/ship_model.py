@@ -102,6 +102,10 @@ def markdown(card: dict) -> str:
         f"- reward: success {cfg['env']['success_reward']}, {cfg['env']['distance_reward_scale']} per metre, slack "
         f"{cfg['env']['slack_reward']}, wrong STOP {cfg['env']['wrong_stop_reward']} - "
         f"{cfg['env']['wrong_stop_distance_scale']} per metre left",
+        f"- PPO: {cfg['ppo']['num_envs']} envs x {cfg['ppo']['num_steps']} steps per update and process, "
+        f"{cfg['ppo']['epochs']} epochs x {cfg['ppo']['minibatches']} minibatches, lr {cfg['ppo']['lr']:g} and "
+        f"clip {cfg['ppo']['clip']:g} (linear decay over {cfg['ppo']['updates']} updates), entropy "
+        f"{cfg['ppo']['entropy_coef']:g}",
         "",
         "| split | episodes | SR % | SPL % | SNA % | distance to goal m |",
         "|---|---|---|---|---|---|",

@@ -1,0 +1,37 @@
+"""The training benchmark end to end (slow: it generates the 59 training scenes per process)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("nproc", [1, 2])
+def test_benchmark_prints_the_decisions_of_every_process(nproc: int) -> None:
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "avgen_policy.tools.benchmark",
+            "--configs",
+            "av_wan",
+            "--warmup",
+            "1",
+            "--updates",
+            "1",
+            "--nproc",
+            str(nproc),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    row = out["av_wan"]
+    assert row["nproc"] == nproc and row["timed_updates"] == 1 and row["envs"] == 8
+    assert row["decisions_per_second"] > 0
