@@ -62,9 +62,11 @@ def spectrogram(audio: np.ndarray) -> np.ndarray:
 def intensity(audio: np.ndarray) -> float | np.ndarray:
     """AV-WaN acoustic intensity of (2, samples) audio, or of a batch (B, 2, samples)."""
     audio = np.asarray(audio)
+    if not np.issubdtype(audio.dtype, np.floating):
+        audio = audio.astype(np.float64)  # integer PCM: no overflow in abs()
     if audio.ndim == 2 and audio.shape[0] == 2:
-        # One step's audio (every low-level step of training): the same value, 4 times faster
-        # than the batch path, by finding the onset in the input precision first.
+        # One step's audio (every low-level step of training): the batch path's value (to the
+        # last bit or two of the mean), 2-4 times faster, finding the onset in the input's precision.
         mag = np.maximum(np.abs(audio[0]), np.abs(audio[1]))
         peak = float(mag.max())
         if not peak > 0:
