@@ -16,7 +16,10 @@ presets:
     # 4 minibatches, lr 7e-4 and clip 0.2 (both decayed): with the paper's 1 minibatch, lr 2.5e-4 and clip
     # 0.1 the policy moved by an approx_kl of about 1e-4 per update and never clipped a sample in 255
     # updates; with these the approx_kl is 0.001-0.007 and 1-12 % of the samples are clipped (updates 1-8).
+    # Entropy coefficient 0.02 (AV-WaN's) instead of the thesis' 0.2: with 0.2 the action entropy stayed at
+    # ln 3 = 1.10 (uniform over forward, left, right) for all 300 updates of a run; with 0.02 it fell from
+    # 1.12 to 0.68 within 40 updates.
     env: {num_scenes: 59, map_crop: 200, map_pool: 1, max_geodesic: 12.0, wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 200}
-    ppo: {num_envs: 8, num_steps: 64, updates: 300, minibatches: 4, lr: 7.0e-4, clip: 0.2}
+    ppo: {num_envs: 8, num_steps: 64, updates: 300, minibatches: 4, lr: 7.0e-4, clip: 0.2, entropy_coef: 0.02}
     train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, max_minutes: 45}
