@@ -328,6 +328,60 @@ def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool) -> 
         )
 
 
+class RunLock:
+    """``run.lock`` in a run folder, holding the PID of the training writing there: a second
+    ``train`` into the same folder (another terminal, a forgotten background run) fails at once
+    instead of interleaving its CSV rows and checkpoints with the first one's. A lock whose
+    process is gone is taken over."""
+
+    def __init__(self, out_dir: str | Path) -> None:
+        self.path = Path(out_dir) / "run.lock"
+        self.held = False
+
+    def __enter__(self) -> RunLock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                pid = _lock_owner(self.path)
+                if pid == os.getpid():
+                    return self  # taken already by this process (the train tool, around its command.txt)
+                if pid is not None and _alive(pid):
+                    raise checkpoint.CheckpointError(
+                        f"{self.path.parent} is in use by another training (pid {pid}); stop it or choose another --out"
+                    ) from None
+                self.path.unlink(missing_ok=True)  # stale: its process has gone
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{os.getpid()}\n")
+            self.held = True
+            return self
+        raise checkpoint.CheckpointError(f"{self.path}: cannot take the run lock")
+
+    def __exit__(self, *exc) -> None:
+        if self.held:
+            self.path.unlink(missing_ok=True)
+            self.held = False
+
+
+def _lock_owner(path: Path) -> int | None:
+    try:
+        return int(path.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def train(
     config: AgentConfig,
     out_dir: str | Path,
@@ -338,8 +392,16 @@ def train(
     progress: bool = True,
 ) -> dict:
     check_run_folder(config, out_dir, resume)
-    if nproc <= 1:
-        return Trainer(config, out_dir, seed, resume, progress=progress, max_updates=max_updates).run()
+    with RunLock(out_dir):
+        if nproc <= 1:
+            return Trainer(config, out_dir, seed, resume, progress=progress, max_updates=max_updates).run()
+        _spawn(config, out_dir, seed, resume, nproc, max_updates)
+    return {}
+
+
+def _spawn(
+    config: AgentConfig, out_dir: str | Path, seed: int | None, resume: bool, nproc: int, max_updates: int | None
+) -> None:
     import torch.multiprocessing as mp
 
     os.environ.setdefault("OMP_NUM_THREADS", str(config.train.threads))
@@ -357,4 +419,3 @@ def train(
         nprocs=nproc,
         join=True,
     )
-    return {}

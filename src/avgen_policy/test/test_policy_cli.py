@@ -4,6 +4,7 @@ no traceback, and nothing started or overwritten."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -166,3 +167,31 @@ def test_set_reads_numbers_as_a_user_writes_them():
         "afso": {"enabled": False},
     }
     assert load_config("av_wan", "cpu", parse_set(["ppo.lr=3e-4"])).ppo.lr == 3e-4
+
+
+def test_train_refuses_a_folder_another_training_is_writing(tmp_path: Path) -> None:
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / "run.lock").write_text(f"{other.pid}\n")
+        r = run("train", "--config", "av_wan", "--out", str(tmp_path), "--max-updates", "1")
+        assert_clear_failure(r, f"in use by another training (pid {other.pid})")
+        assert not (tmp_path / "command.txt").exists() and not (tmp_path / "train.csv").exists()
+    finally:
+        other.kill()
+        other.wait()
+
+
+def test_run_lock_takes_over_a_stale_lock_and_releases_it(tmp_path: Path) -> None:
+    from avgen_policy.trainer import RunLock
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    lock = tmp_path / "run" / "run.lock"
+    lock.parent.mkdir()
+    lock.write_text(f"{gone.pid}\n")  # a training that was killed without cleaning up
+    with RunLock(lock.parent):
+        assert lock.read_text().split() == [str(os.getpid())]
+        with RunLock(lock.parent):  # the same process again (the train tool, then train()): no error
+            pass
+        assert lock.exists()
+    assert not lock.exists()

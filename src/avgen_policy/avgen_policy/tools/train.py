@@ -21,7 +21,7 @@ from pathlib import Path
 import yaml
 
 from avgen_policy.config import available, load_config
-from avgen_policy.trainer import check_run_folder, train
+from avgen_policy.trainer import RunLock, check_run_folder, train
 from avgen_sim.cli import tool
 from avgen_sim.config import ConfigError, to_dict
 
@@ -86,10 +86,11 @@ def main(argv: list[str] | None = None) -> int:
     seed = config.train.seed if args.seed is None else args.seed
     out = args.out or f"runs/{config.name}_{args.preset}_s{seed}"
     check_run_folder(config, out, args.resume)  # before anything is written
-    Path(out).mkdir(parents=True, exist_ok=True)
-    with open(Path(out) / "command.txt", "a") as f:  # how the run was started (and resumed): model cards cite it
-        f.write(shlex.join(["ros2", "run", "avgen_policy", "train", *(sys.argv[1:] if argv is None else argv)]) + "\n")
-    stats = train(config, out, seed=seed, resume=args.resume, nproc=args.nproc, max_updates=args.max_updates)
+    with RunLock(out):  # another training in this folder: fail before touching command.txt
+        command = ["ros2", "run", "avgen_policy", "train", *(sys.argv[1:] if argv is None else argv)]
+        with open(Path(out) / "command.txt", "a") as f:  # how the run was started (and resumed): cards cite it
+            f.write(shlex.join(command) + "\n")
+        stats = train(config, out, seed=seed, resume=args.resume, nproc=args.nproc, max_updates=args.max_updates)
     print(json.dumps({"out": out, **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in stats.items()}}))
     return 0
 
