@@ -51,8 +51,11 @@ def publish(n_audio: int, n_actions: int) -> int:
         msg = DiscreteAction(action=i % 4)
         msg.header.stamp.sec = 100 + i
         action_pub.publish(msg)
+    # One budget for both: the test gives this process 60 s in all.
+    deadline = time.monotonic() + TIMEOUT_S
     ok = audio_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=TIMEOUT_S))
-    ok = action_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=TIMEOUT_S)) and ok
+    left = max(0.0, deadline - time.monotonic())
+    ok = action_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=left)) and ok
     return 0 if ok else 3
 
 
@@ -81,6 +84,12 @@ def subscribe(n_audio: int, n_actions: int) -> int:
     print("READY", flush=True)
     deadline = time.monotonic() + TIMEOUT_S
     while (len(audio) < n_audio or len(actions) < n_actions) and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    # Stay until the publisher has gone: it waits for this reader's acknowledgements, and a reader
+    # that left right after the last message could leave it waiting out its timeout.
+    while time.monotonic() < deadline and (
+        node.count_publishers("/test/audio") or node.count_publishers("/test/action")
+    ):
         rclpy.spin_once(node, timeout_sec=0.05)
     print(json.dumps({"audio": audio, "actions": actions}), flush=True)
     return 0 if len(audio) == n_audio and len(actions) == n_actions else 4
