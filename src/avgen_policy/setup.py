@@ -22,6 +22,7 @@ setup(
             "benchmark = avgen_policy.tools.benchmark:main",
             "ship_model = avgen_policy.tools.ship_model:main",
             "evaluate = avgen_policy.tools.evaluate:main",
+            "learning_curves = avgen_policy.tools.learning_curves:main",
             "policy_node = avgen_policy.policy_node:main",
             "train = avgen_policy.tools.train:main",
         ],
