@@ -50,6 +50,13 @@ class LoopConfig:
     val_episodes: int = 100
     checkpoint_every: int = 25  # updates
     max_minutes: float = 0.0  # wall-clock budget (0: none); the run stops cleanly when it is spent
+    # Data-parallel processes (DD-PPO), each stepping ppo.num_envs envs: a preset sized for a machine says
+    # how many of its cores one run uses; ``train --nproc N`` overrides it.
+    nproc: int = 1
+
+    def __post_init__(self) -> None:
+        if self.nproc < 1:
+            raise ValueError(f"nproc must be at least 1, got {self.nproc}")
 
 
 @dataclass(frozen=True)

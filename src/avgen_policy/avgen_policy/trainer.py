@@ -133,11 +133,7 @@ class Trainer:
     def _resume(self) -> None:
         path = self.out / "last.pt"
         data, config = checkpoint.load(path, expect_agent=self.config.agent)
-        if to_dict(config) != to_dict(self.config):
-            raise checkpoint.CheckpointError(
-                f"{path}: the run was started with another config; resume it with the "
-                "same --config, --preset and overrides"
-            )
+        check_same_config(path, config, self.config)
         self.policy.load_state_dict(data["model"])
         self.ppo.optimizer.load_state_dict(data["optimizer"])
         self.ppo.update_count = int(data["update"])
@@ -310,6 +306,30 @@ def _worker(
         dist.destroy_process_group()
 
 
+def config_changes(before: dict, after: dict, prefix: str = "") -> list[tuple[str, object, object]]:
+    """The dotted keys whose values differ between two config dicts, as (key, before, after)."""
+    out = []
+    for key in sorted(set(before) | set(after), key=str):
+        a, b = before.get(key), after.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += config_changes(a, b, f"{prefix}{key}.")
+        elif a != b:
+            out.append((f"{prefix}{key}", a, b))
+    return out
+
+
+def check_same_config(path: Path, saved: AgentConfig, config: AgentConfig) -> None:
+    """A resume must continue the run it finds: refuse, naming the first key that differs."""
+    changed = config_changes(to_dict(saved), to_dict(config))
+    if changed:
+        key, was, now = changed[0]
+        raise checkpoint.CheckpointError(
+            f"{path}: the run was started with another config ({key} was {was!r}, now {now!r}"
+            + (f", and {len(changed) - 1} more" if len(changed) > 1 else "")
+            + "); resume it with the same --config, --preset, --nproc and --set overrides"
+        )
+
+
 def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool) -> None:
     """Refuse early (before any process starts) to overwrite a run, or to resume another one."""
     last = Path(out_dir) / "last.pt"
@@ -317,11 +337,7 @@ def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool) -> 
         if not last.exists():
             raise checkpoint.CheckpointError(f"{last}: nothing to resume (no checkpoint in {out_dir})")
         _, saved = checkpoint.load(last, expect_agent=config.agent)
-        if to_dict(saved) != to_dict(config):
-            raise checkpoint.CheckpointError(
-                f"{last}: the run was started with another config; resume it with the "
-                "same --config, --preset and overrides"
-            )
+        check_same_config(last, saved, config)
     elif last.exists():
         raise checkpoint.CheckpointError(
             f"{out_dir} already holds a run (last.pt); use --resume to continue it or choose another --out"
@@ -387,10 +403,12 @@ def train(
     out_dir: str | Path,
     seed: int | None = None,
     resume: bool = False,
-    nproc: int = 1,
+    nproc: int | None = None,
     max_updates: int | None = None,
     progress: bool = True,
 ) -> dict:
+    """Run a training in ``out_dir``; ``nproc`` (default: the config's ``train.nproc``) processes."""
+    nproc = config.train.nproc if nproc is None else nproc
     check_run_folder(config, out_dir, resume)
     with RunLock(out_dir):
         if nproc <= 1:

@@ -64,6 +64,29 @@ def test_train_resume_refuses_a_run_of_another_agent(av_wan_run: Path) -> None:
     assert_clear_failure(r, "a av_wan checkpoint, but a av_gen one is needed")
 
 
+def test_train_resume_refuses_another_process_count(av_wan_run: Path) -> None:
+    """--nproc is part of the run's config (each process adds ppo.num_envs envs to an update)."""
+    r = run("train", "--config", "av_wan", "--resume", "--nproc", "3", "--out", str(av_wan_run))
+    assert_clear_failure(r, "another config (train.nproc was 2, now 3)", "--nproc")
+    r = run("train", "--config", "av_wan", "--resume", "--set", "ppo.lr=1e-3", "--out", str(av_wan_run))
+    assert_clear_failure(r, "(ppo.lr was 0.0007, now 0.001)")
+
+
+@pytest.mark.parametrize(
+    ("args", "nproc"), [([], 2), (["--nproc", "1"], 1), (["--set", "train.nproc=3"], 3), (["--nproc", "4"], 4)]
+)
+def test_nproc_comes_from_the_preset_unless_given(args: list[str], nproc: int) -> None:
+    r = run("train", "--config", "av_gen", *args, "--print-config")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["train"]["nproc"] == nproc
+
+
+@pytest.mark.parametrize("args", [["--nproc", "0"], ["--set", "train.nproc=0"]])
+def test_train_rejects_no_processes(args: list[str], tmp_path: Path) -> None:
+    assert_clear_failure(run("train", "--config", "av_gen", *args, "--out", str(tmp_path / "o")), "at least 1")
+    assert not (tmp_path / "o").exists()
+
+
 def test_train_refuses_to_overwrite_a_run(av_wan_run: Path) -> None:
     before = (av_wan_run / "last.pt").read_bytes()
     assert_clear_failure(run("train", "--config", "av_wan", "--out", str(av_wan_run)), "--resume")
@@ -142,7 +165,11 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     assert card["commands"][0] == "ros2 run avgen_policy train --config av_wan --out somewhere"
     md = (tmp_path / "tiny.md").read_text()
     assert "| test_unheard | 2 |" in md
-    assert "- PPO: 8 envs x 32 steps per update and process, 4 epochs x 4 minibatches, lr 0.0007 and clip 0.2" in md
+    assert (
+        "- PPO: 8 envs x 32 steps per update and process, 2 process(es) (DD-PPO), 4 epochs x 4 minibatches, "
+        "lr 0.0007 and clip 0.2" in md
+    )
+    assert "- plateau test of the training reward (`learning_curves`): no training log" in md
     assert_clear_failure(run("ship_model", "--run", str(tmp_path / "nothing"), "--name", "x"), "no best.pt or last.pt")
 
 

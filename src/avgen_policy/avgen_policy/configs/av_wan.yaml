@@ -26,8 +26,9 @@ presets:
     # updates; with 4 the approx_kl is 0.005-0.012 and 8-17 % of the samples are clipped (av_wan, updates
     # 12-36). 400 updates with validation every 100 took 31 (av_wan) and 38 (av_gen) minutes, the two runs
     # side by side on the 2 cores; their training reward was still rising when the schedule ended.
+    # One run takes both cores (train.nproc 2: DD-PPO, 2 x 8 envs, 512 decisions per update).
     env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 12.0, distance_reward_scale: 1.0,
           wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 64}
     ppo: {num_envs: 8, num_steps: 32, updates: 400, lr: 7.0e-4, clip: 0.2, minibatches: 4}
-    train: {val_every: 100, val_episodes: 50, checkpoint_every: 25, max_minutes: 45}
+    train: {val_every: 100, val_episodes: 50, checkpoint_every: 25, max_minutes: 45, nproc: 2}

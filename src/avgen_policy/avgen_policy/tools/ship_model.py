@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from avgen_policy import checkpoint
+from avgen_policy import checkpoint, curves
 from avgen_policy.tools import evaluate as evaluate_tool
 from avgen_sim.cli import tool
 from avgen_sim.config import to_dict
@@ -39,6 +39,17 @@ def pick_checkpoint(run: Path, which: str = "best") -> Path:
     raise AvgenError(f"{run}: no {' or '.join(names)} (is this a training run folder?)")
 
 
+def processes(data: dict) -> int:
+    """How many DD-PPO processes trained the checkpoint, from what it did: each update adds
+    num_envs x num_steps decisions per process (runs from before ``train.nproc`` existed do not
+    record the count in their config)."""
+    cfg, update = data["config"], int(data.get("update", 0))
+    per_process = cfg["ppo"]["num_envs"] * cfg["ppo"]["num_steps"] * update
+    if per_process > 0 and int(data.get("decisions", 0)) > 0:
+        return max(1, round(int(data["decisions"]) / per_process))
+    return int(cfg.get("train", {}).get("nproc", 1))
+
+
 def shipped_payload(data: dict, source: Path) -> dict:
     """Weights, config and provenance only: what inference needs, and where it came from."""
     return {
@@ -49,6 +60,7 @@ def shipped_payload(data: dict, source: Path) -> dict:
             "source": str(source),
             "update": int(data.get("update", 0)),
             "decisions": int(data.get("decisions", 0)),
+            "processes": processes(data),
             "episodes": int(data.get("episodes", 0)),
             "wall_time_s": float(data.get("elapsed_s", 0.0)),
             "seed": int(data.get("seed", 0)),
@@ -77,6 +89,24 @@ def all_rows(path: Path) -> list[dict]:
     return list(csv.DictReader(path.read_text().splitlines())) if path.exists() else []
 
 
+def run_plateau(run: Path) -> dict | None:
+    """The plateau test of the run's training reward (None for a folder without training logs)."""
+    try:
+        return curves.plateau(curves.load_run(run))
+    except curves.RunLogError:
+        return None
+
+
+def plateau_text(result: dict | None) -> str:
+    if result is None:
+        return "no training log"
+    text = f"{'reached' if result['reached'] else 'not reached'} in windows of {result['window']} updates"
+    if result.get("plateau_from_update") is not None:
+        minutes = result.get("plateau_from_elapsed_s")
+        text += f", from update {result['plateau_from_update']}" + (f" ({minutes / 60:.1f} min)" if minutes else "")
+    return f"{text}; {result['why']}"
+
+
 def markdown(card: dict) -> str:
     p, cfg = card["provenance"], card["config"]
     lines = [
@@ -96,6 +126,7 @@ def markdown(card: dict) -> str:
             )
             or "none"
         ),
+        f"- plateau test of the training reward (`learning_curves`): {plateau_text(card.get('plateau'))}",
         f"- network: hidden {cfg['model']['hidden']}, map {cfg['model']['map_size']} x {cfg['model']['map_size']}; "
         f"AFSO {'on' if cfg['afso']['enabled'] else 'off'}, mix-up {'on' if cfg['augment']['mixup'] else 'off'}, "
         f"reverse {'on' if cfg['augment']['reverse'] else 'off'}",
@@ -103,6 +134,7 @@ def markdown(card: dict) -> str:
         f"{cfg['env']['slack_reward']}, wrong STOP {cfg['env']['wrong_stop_reward']} - "
         f"{cfg['env']['wrong_stop_distance_scale']} per metre left",
         f"- PPO: {cfg['ppo']['num_envs']} envs x {cfg['ppo']['num_steps']} steps per update and process, "
+        f"{p.get('processes', 1)} process(es) (DD-PPO), "
         f"{cfg['ppo']['epochs']} epochs x {cfg['ppo']['minibatches']} minibatches, lr {cfg['ppo']['lr']:g} and "
         f"clip {cfg['ppo']['clip']:g} (linear decay over {cfg['ppo']['updates']} updates), entropy "
         f"{cfg['ppo']['entropy_coef']:g}",
@@ -184,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
         "last_train_row": last_row(args.run / "train.csv"),
         "last_val_row": last_row(args.run / "val.csv"),
         "validation": all_rows(args.run / "val.csv"),
+        "plateau": run_plateau(args.run),
         "evaluation": evaluation,
         "config": to_dict(config),
         "commands": [

@@ -63,7 +63,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, help="seed of the run (default: the config's train.seed)")
     p.add_argument("--out", help="run folder (default runs/<config>_<preset>_s<seed>)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
-    p.add_argument("--nproc", type=int, default=1, help="data-parallel processes (DD-PPO over torch.distributed)")
+    p.add_argument(
+        "--nproc",
+        type=int,
+        help="data-parallel processes (DD-PPO over torch.distributed); default: the preset's train.nproc",
+    )
     p.add_argument(
         "--set", nargs="*", default=[], metavar="KEY=VALUE", help="override config values, e.g. ppo.updates=50"
     )
@@ -77,9 +81,15 @@ def main(argv: list[str] | None = None) -> int:
         for name in available():
             print(name)
         return 0
-    if args.nproc < 1:
-        raise ConfigError("--nproc must be at least 1")
-    config = load_config(args.config, args.preset, parse_set(args.set))
+    overrides = parse_set(args.set)
+    if args.nproc is not None:  # part of the config, so a --resume with another process count is refused
+        if args.nproc < 1:
+            raise ConfigError("--nproc must be at least 1")
+        train_set = overrides.setdefault("train", {})
+        if not isinstance(train_set, dict):
+            raise ConfigError("--set train=... must name a key, e.g. train.val_every=50")
+        train_set["nproc"] = args.nproc
+    config = load_config(args.config, args.preset, overrides)
     if args.print_config:
         print(json.dumps(to_dict(config), indent=1))
         return 0
@@ -90,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         command = ["ros2", "run", "avgen_policy", "train", *(sys.argv[1:] if argv is None else argv)]
         with open(Path(out) / "command.txt", "a") as f:  # how the run was started (and resumed): cards cite it
             f.write(shlex.join(command) + "\n")
-        stats = train(config, out, seed=seed, resume=args.resume, nproc=args.nproc, max_updates=args.max_updates)
+        stats = train(config, out, seed=seed, resume=args.resume, max_updates=args.max_updates)
     print(json.dumps({"out": out, **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in stats.items()}}))
     return 0
 
