@@ -137,9 +137,21 @@ def summary(log: RunLog, window: int = 50, tolerance: float = 0.05) -> dict:
     }
 
 
-def draw(logs: Sequence[RunLog], out: str | Path, window: int = 50) -> Path:
-    """A 2 x 2 figure against decisions: training reward, training SR / SPL, validation SR / SPL,
-    validation distance to goal; one colour per run."""
+X_AXES = {"decisions": ("decisions", 1.0), "updates": ("update", 1.0), "minutes": ("elapsed_s", 1.0 / 60.0)}
+
+
+def _x(columns: dict[str, np.ndarray], axis: str) -> np.ndarray:
+    key, scale = X_AXES[axis]
+    if key not in columns:
+        raise RunLogError(f"the logs have no column '{key}' for an x axis of {axis}")
+    return columns[key] * scale
+
+
+def draw(logs: Sequence[RunLog], out: str | Path, window: int = 50, x_axis: str = "decisions") -> Path:
+    """A 2 x 2 figure against ``x_axis`` (decisions, updates or minutes): training reward, training
+    SR / SPL, validation SR / SPL, validation distance to goal; one colour per run."""
+    if x_axis not in X_AXES:
+        raise ValueError(f"x_axis must be one of {', '.join(X_AXES)}, not {x_axis!r}")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -152,7 +164,7 @@ def draw(logs: Sequence[RunLog], out: str | Path, window: int = 50) -> Path:
     for i, log in enumerate(logs):
         colour = f"C{i}"
         t = log.train
-        x = t.get("decisions", t["update"])
+        x = _x(t, x_axis)
         ax_r.plot(x, t["reward"], color=colour, alpha=0.25, linewidth=0.7)
         finite = t["reward"][np.isfinite(t["reward"])]
         if len(finite):  # the first updates' few, very long episodes would squash the rest of the curve
@@ -167,14 +179,14 @@ def draw(logs: Sequence[RunLog], out: str | Path, window: int = 50) -> Path:
                 ax_s.plot(x, t[key], style, color=colour, label=f"{log.name} {key.upper()}")
         v = log.val
         if "update" in v and len(v["update"]):
-            xv = v.get("decisions", v["update"])
+            xv = _x(v, x_axis)
             ax_v.plot(xv, v["sr"], "o-", color=colour, label=f"{log.name} SR")
             ax_v.plot(xv, v["spl"], "s--", color=colour, label=f"{log.name} SPL")
             ax_d.plot(xv, v["distance_to_goal"], "o-", color=colour, label=log.name)
     if lows:
         pad = 0.05 * (max(highs) - min(lows) or 1.0)
         ax_r.set_ylim(min(lows) - pad, max(highs) + pad)
-    xlabel = "decisions" if all("decisions" in g.train for g in logs) else "update"
+    xlabel = {"decisions": "decisions", "updates": "PPO updates", "minutes": "wall time [min]"}[x_axis]
     for ax, title in (
         (ax_r, f"training reward per episode (dots: means of {window} updates)"),
         (ax_s, "training SR and SPL (recent episodes)"),

@@ -93,7 +93,7 @@ def run_tool(*args: str) -> subprocess.CompletedProcess:
 def test_tool_draws_and_reports_every_run(tmp_path: Path) -> None:
     a = write_run(tmp_path / "a", noisy(np.linspace(-8.0, 1.0, 200)), val_updates=(100, 200))
     b = write_run(tmp_path / "b", noisy(np.full(150, -2.0), seed=1))
-    r = run_tool(str(a), str(b), "--window", "25", "--json", str(tmp_path / "out" / "c.json"))
+    r = run_tool(str(a), str(b), "--window", "25", "--x", "minutes", "--json", str(tmp_path / "out" / "c.json"))
     assert r.returncode == 0, r.stderr
     result = json.loads(r.stdout)
     assert result == json.loads((tmp_path / "out" / "c.json").read_text())

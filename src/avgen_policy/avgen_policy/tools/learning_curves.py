@@ -8,6 +8,7 @@ improved on the one before by at most --tolerance of the whole gain (first windo
 Examples:
   ros2 run avgen_policy learning_curves runs/av_gen_cpu_s0
   ros2 run avgen_policy learning_curves runs/av_wan_cpu_s0 runs/av_gen_cpu_s0 --out curves.png --window 25
+  ros2 run avgen_policy learning_curves runs/a runs/b --x minutes   # against wall time
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--tolerance", type=float, default=0.05, help="largest share of the gain the last window may add (0.05)"
     )
+    p.add_argument(
+        "--x", choices=("decisions", "updates", "minutes"), default="decisions", help="x axis (default decisions)"
+    )
     p.add_argument("--json", help="also write the JSON to this file")
     args = p.parse_args(argv)
     if args.window < 1:
@@ -41,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 <= args.tolerance <= 1.0:
         raise ConfigError("--tolerance must be within [0, 1]")
     logs = [load_run(r) for r in args.runs]
-    out = draw(logs, args.out or Path(args.runs[0]) / "curves.png", window=args.window)
+    out = draw(logs, args.out or Path(args.runs[0]) / "curves.png", window=args.window, x_axis=args.x)
     result = {"figure": str(out), "runs": [summary(g, args.window, args.tolerance) for g in logs]}
     text = json.dumps(result, indent=1)
     if args.json:
