@@ -184,6 +184,14 @@ def test_benchmark_rejects_bad_arguments(args: list[str], needle: str) -> None:
     assert_clear_failure(run("benchmark", *args), needle)
 
 
+def test_benchmark_needs_one_process_count(tmp_path: Path) -> None:
+    """By default the presets' own train.nproc is timed; configs that disagree must choose one."""
+    one = tmp_path / "one_core.yaml"
+    one.write_text("inherits: av_wan\npresets: {cpu: {train: {nproc: 1}}}\n")
+    r = run("benchmark", "--configs", "av_wan", str(one))
+    assert_clear_failure(r, "different numbers of processes (av_wan 2, ", "one_core.yaml 1); choose one with --nproc")
+
+
 def test_set_reads_numbers_as_a_user_writes_them():
     from avgen_policy.tools.train import parse_set
 

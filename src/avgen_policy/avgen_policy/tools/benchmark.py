@@ -6,7 +6,8 @@ actions for AV-NAV, over rollouts and PPO updates (validation, which a training 
 does that once, in its first minutes) and ``--warmup`` updates are run. ``--nproc N`` times N
 data-parallel processes as ``train --nproc N`` runs them (DD-PPO over torch.distributed, one
 gradient all-reduce per minibatch) and reports the decisions of all of them per second of wall
-time: on a 2-core machine ``--nproc 2`` is what one training run gets.
+time. The default is the presets' own ``train.nproc`` (2 for the cpu presets: what one training
+run on this 2-core machine gets); ``--nproc 1`` gives the figure of one process on one core.
 """
 
 from __future__ import annotations
@@ -74,12 +75,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--preset", default="cpu")
     p.add_argument("--warmup", type=int, default=3, help="updates before timing (default 3)")
     p.add_argument("--updates", type=int, default=5, help="timed updates (default 5)")
-    p.add_argument("--nproc", type=int, default=1, help="data-parallel processes, as train --nproc (default 1)")
+    p.add_argument(
+        "--nproc", type=int, help="data-parallel processes, as train --nproc (default: the presets' train.nproc)"
+    )
     args = p.parse_args(argv)
-    if args.nproc < 1 or args.updates < 1 or args.warmup < 0:
+    if (args.nproc is not None and args.nproc < 1) or args.updates < 1 or args.warmup < 0:
         raise ConfigError("--nproc and --updates must be at least 1, --warmup at least 0")
-    for name in args.configs:
-        load_config(name, args.preset)  # a wrong name fails here, before any process starts
+    # a wrong name fails here, before any process starts
+    nprocs = {name: load_config(name, args.preset).train.nproc for name in args.configs}
+    if args.nproc is None:
+        if len(set(nprocs.values())) > 1:
+            used = ", ".join(f"{n} {k}" for n, k in nprocs.items())
+            raise ConfigError(f"the configs run different numbers of processes ({used}); choose one with --nproc")
+        args.nproc = next(iter(nprocs.values()))
     out: dict = {"preset": args.preset, "cpus": os.cpu_count()}
     if args.nproc == 1:
         for name in args.configs:
