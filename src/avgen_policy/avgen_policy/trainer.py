@@ -121,6 +121,7 @@ class Trainer:
             "best_spl": self.best_spl,
             "best_score": list(self.best_score) if self.best_score is not None else None,
             "episodes": self.episodes_done,
+            "episodes_of": "all processes",  # checkpoints before this key counted process 0's episodes only
             "seed": self.seed,
             "git": checkpoint.git_revision(),
             "rng": checkpoint.rng_state(),
@@ -207,6 +208,7 @@ class Trainer:
         while self.ppo.update_count < total:
             t0 = time.monotonic()
             rollout.start(obs, self.agent.state, masks)
+            ended = 0
             for _ in range(T):
                 actions, log_probs, values = self.agent.act(obs)
                 obs, reward, done, info = self.env.step(actions)
@@ -216,7 +218,12 @@ class Trainer:
                 for e, m in info.get("metrics", {}).items():
                     self.recent.append({**m, "reward": float(episode_reward[e])})
                     episode_reward[e] = 0.0
-                    self.episodes_done += 1
+                    ended += 1
+            if self.world > 1:  # decisions count every process, so do episodes (the recent metrics: rank 0's)
+                count = torch.tensor([ended], dtype=torch.int64)
+                dist.all_reduce(count)
+                ended = int(count.item())
+            self.episodes_done += ended
             masks = rollout.masks[T].copy()
             with torch.no_grad():
                 _, last_values, _, _ = self.policy(to_tensors(obs), self.agent.state, self.agent.masks)

@@ -62,6 +62,7 @@ def shipped_payload(data: dict, source: Path) -> dict:
             "decisions": int(data.get("decisions", 0)),
             "processes": processes(data),
             "episodes": int(data.get("episodes", 0)),
+            "episodes_of": str(data.get("episodes_of", "process 0")),
             "wall_time_s": float(data.get("elapsed_s", 0.0)),
             "seed": int(data.get("seed", 0)),
             "git": str(data.get("git", "")),
@@ -115,7 +116,9 @@ def markdown(card: dict) -> str:
         f"{card['agent']} trained with the `{card['preset']}` preset of `{cfg['name']}`, seed {p['seed']}, "
         f"on this repository at git {p['git'] or '(unknown)'}.",
         "",
-        f"- training: {p['update']} PPO updates, {p['decisions']:,} decisions, {p['episodes']:,} episodes, "
+        f"- training: {p['update']} PPO updates, {p['decisions']:,} decisions, {p['episodes']:,} episodes"
+        + (f" (of {p.get('episodes_of', 'process 0')})" if p.get("processes", 1) > 1 else "")
+        + ", "
         f"{p['wall_time_s'] / 60:.1f} min wall ({card['training_machine']})",
         f"- checkpoint: update {p['update']} of `{p['source']}` (best SPL on val_unheard: {p['best_val_spl']:.3f})",
         "- validation during training (val_unheard; update: SR / SPL / distance to goal m): "
