@@ -24,9 +24,11 @@ presets:
     # 4 minibatches (2 envs each), 16 gradient steps per update: with 1 minibatch the policy moved by an
     # approx_kl of 0.0005-0.002 per update with no clipped samples, and was still near uniform after 175
     # updates; with 4 the approx_kl is 0.005-0.012 and 8-17 % of the samples are clipped (av_wan, updates
-    # 12-36). 400 updates with validation every 100 took 31 (av_wan) and 38 (av_gen) minutes, the two runs
-    # side by side on the 2 cores; their training reward was still rising when the schedule ended.
-    # One run takes both cores (train.nproc 2: DD-PPO, 2 x 8 envs, 512 decisions per update).
+    # 12-36). One run takes both cores (train.nproc 2: DD-PPO, 2 x 8 envs, 512 decisions per update):
+    # 400 updates with validation every 100 took 37 (av_wan) and 41 (av_gen) minutes; av_gen's mean training
+    # reward was flat from update 251, av_wan's still rose by 6 % of its gain over the last 50 updates
+    # (`learning_curves`). With one process each, side by side, the same 400 updates took 31 and 38 minutes and
+    # both rewards were still rising at the end.
     env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 12.0, distance_reward_scale: 1.0,
           wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 64}
