@@ -33,7 +33,7 @@ from avgen_policy.builders import build_env, build_library, build_policy, traini
 from avgen_policy.config import AgentConfig
 from avgen_policy.evaluation import evaluate
 from avgen_policy.ppo import PPO, Rollout
-from avgen_sim.config import to_dict
+from avgen_sim.config import flat_values
 from avgen_sim.episodes import load_split
 
 TRAIN_FIELDS = [
@@ -313,21 +313,15 @@ def _worker(
         dist.destroy_process_group()
 
 
-def config_changes(before: dict, after: dict, prefix: str = "") -> list[tuple[str, object, object]]:
-    """The dotted keys whose values differ between two config dicts, as (key, before, after)."""
-    out = []
-    for key in sorted(set(before) | set(after), key=str):
-        a, b = before.get(key), after.get(key)
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += config_changes(a, b, f"{prefix}{key}.")
-        elif a != b:
-            out.append((f"{prefix}{key}", a, b))
-    return out
+def config_changes(before: AgentConfig, after: AgentConfig) -> list[tuple[str, object, object]]:
+    """The dotted keys whose values differ between two configs, as (key, before, after)."""
+    a, b = flat_values(before), flat_values(after)
+    return [(key, a[key], b[key]) for key in a if a[key] != b[key]]
 
 
 def check_same_config(path: Path, saved: AgentConfig, config: AgentConfig) -> None:
     """A resume must continue the run it finds: refuse, naming the first key that differs."""
-    changed = config_changes(to_dict(saved), to_dict(config))
+    changed = config_changes(saved, config)
     if changed:
         key, was, now = changed[0]
         raise checkpoint.CheckpointError(
@@ -410,12 +404,11 @@ def train(
     out_dir: str | Path,
     seed: int | None = None,
     resume: bool = False,
-    nproc: int | None = None,
     max_updates: int | None = None,
     progress: bool = True,
 ) -> dict:
-    """Run a training in ``out_dir``; ``nproc`` (default: the config's ``train.nproc``) processes."""
-    nproc = config.train.nproc if nproc is None else nproc
+    """Run a training in ``out_dir`` with the config's ``train.nproc`` processes."""
+    nproc = config.train.nproc
     check_run_folder(config, out_dir, resume)
     with RunLock(out_dir):
         if nproc <= 1:

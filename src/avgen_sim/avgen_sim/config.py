@@ -153,13 +153,18 @@ def replace_fields(obj: T, changes: dict[str, Any], prefix: str = "") -> T:
     of :func:`flat_fields`) applied, checked as :func:`from_dict` checks a config file: a wrong
     type, an unknown key or a value the dataclass refuses raises ConfigError naming the key."""
     cls = type(obj)
-    values = {name: _flat_value(obj, name) for name in flat_fields(cls)}
+    values = flat_values(obj)
     unknown = sorted(set(changes) - set(values))
     if unknown:
         where = f"{prefix}." if prefix else ""
         raise ConfigError(f"unknown key '{where}{unknown[0]}'")
     values.update(changes)
     return from_dict(cls, unflatten(values), prefix)
+
+
+def flat_values(obj: Any) -> dict[str, Any]:
+    """``{"a.b": value}`` of a config dataclass, named as :func:`flat_fields` names its fields."""
+    return {name: _flat_value(obj, name) for name in flat_fields(type(obj))}
 
 
 def _flat_value(obj: Any, name: str) -> Any:

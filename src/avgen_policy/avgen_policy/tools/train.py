@@ -81,15 +81,9 @@ def main(argv: list[str] | None = None) -> int:
         for name in available():
             print(name)
         return 0
-    overrides = parse_set(args.set)
-    if args.nproc is not None:  # part of the config, so a --resume with another process count is refused
-        if args.nproc < 1:
-            raise ConfigError("--nproc must be at least 1")
-        train_set = overrides.setdefault("train", {})
-        if not isinstance(train_set, dict):
-            raise ConfigError("--set train=... must name a key, e.g. train.val_every=50")
-        train_set["nproc"] = args.nproc
-    config = load_config(args.config, args.preset, overrides)
+    # --nproc N is train.nproc=N: part of the config, so a --resume with another process count is refused
+    sets = args.set + ([f"train.nproc={args.nproc}"] if args.nproc is not None else [])
+    config = load_config(args.config, args.preset, parse_set(sets))
     if args.print_config:
         print(json.dumps(to_dict(config), indent=1))
         return 0
