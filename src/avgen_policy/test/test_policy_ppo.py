@@ -53,7 +53,13 @@ def waypoint_obs(batch: int, rng: np.random.Generator) -> dict[str, torch.Tensor
     }
 
 
-def test_hidden_state_is_reset_at_episode_boundaries():
+# (step, env) pairs where an episode starts, on top of step 0 of every env: one mid-rollout start;
+# none; starts on consecutive steps, in two envs at once and on the last step
+RESET_PATTERNS = [[(3, 1)], [], [(1, 0), (2, 0), (2, 2), (5, 1)]]
+
+
+@pytest.mark.parametrize("starts", RESET_PATTERNS, ids=["one", "none", "many"])
+def test_hidden_state_is_reset_at_episode_boundaries(starts):
     torch.manual_seed(0)
     policy = AVWaN(SMALL)
     rng = np.random.default_rng(0)
@@ -62,7 +68,8 @@ def test_hidden_state_is_reset_at_episode_boundaries():
     obs["spectrogram"] = torch.from_numpy(rng.random((T, B, 65, 26, 2), dtype=np.float32))
     masks = torch.ones(T, B)
     masks[0] = 0.0
-    masks[3, 1] = 0.0  # env 1 starts a new episode at step 3
+    for t, env in starts:
+        masks[t, env] = 0.0
     state0 = torch.randn(1, B, 16)  # garbage from before: must not matter at masked steps
     logits, values, _ = policy.forward_sequence(obs, state0, masks)
     # Step by step, resetting by hand, gives the same outputs.
@@ -71,6 +78,8 @@ def test_hidden_state_is_reset_at_episode_boundaries():
         step_obs = {k: v[t] for k, v in obs.items()}
         lt, vt, state, _ = policy(step_obs, state, masks[t])
         assert torch.allclose(lt, logits[t], atol=1e-5) and torch.allclose(vt, values[t], atol=1e-5)
+    if starts != [(3, 1)]:
+        return
     # After the reset, env 1 behaves exactly as a fresh episode fed the same observations.
     fresh_obs = {k: v[3:, 1:2] for k, v in obs.items()}
     fresh_masks = torch.ones(T - 3, 1)
