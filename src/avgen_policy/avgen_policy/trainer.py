@@ -122,6 +122,7 @@ class Trainer:
             "best_score": list(self.best_score) if self.best_score is not None else None,
             "episodes": self.episodes_done,
             "episodes_of": "all processes",  # checkpoints before this key counted process 0's episodes only
+            "metrics_of": "all processes",  # train.csv's reward, SR and SPL: before this key, process 0's episodes
             "seed": self.seed,
             "git": checkpoint.git_revision(),
             "rng": checkpoint.rng_state(),
@@ -208,7 +209,7 @@ class Trainer:
         while self.ppo.update_count < total:
             t0 = time.monotonic()
             rollout.start(obs, self.agent.state, masks)
-            ended = 0
+            ended: list[dict] = []
             for _ in range(T):
                 actions, log_probs, values = self.agent.act(obs)
                 obs, reward, done, info = self.env.step(actions)
@@ -216,14 +217,12 @@ class Trainer:
                 self.agent.episode_ended(done)
                 episode_reward += reward
                 for e, m in info.get("metrics", {}).items():
-                    self.recent.append({**m, "reward": float(episode_reward[e])})
+                    ended.append({**m, "reward": float(episode_reward[e])})
                     episode_reward[e] = 0.0
-                    ended += 1
-            if self.world > 1:  # decisions count every process, so do episodes (the recent metrics: rank 0's)
-                count = torch.tensor([ended], dtype=torch.int64)
-                dist.all_reduce(count)
-                ended = int(count.item())
-            self.episodes_done += ended
+            if self.world > 1:  # decisions count every process, so do episodes and their metrics
+                ended = gather_episodes(ended, self.world)
+            self.recent.extend(ended)
+            self.episodes_done += len(ended)
             masks = rollout.masks[T].copy()
             with torch.no_grad():
                 _, last_values, _, _ = self.policy(to_tensors(obs), self.agent.state, self.agent.masks)
@@ -287,6 +286,14 @@ class Trainer:
         if writer is not None:
             writer.close()
         return last_stats
+
+
+def gather_episodes(ended: list[dict], world: int) -> list[dict]:
+    """The episodes that ended in this update on every process (rank order), on every process:
+    train.csv's reward, SR and SPL then describe the whole run, not process 0's share of it."""
+    gathered: list = [None] * world
+    dist.all_gather_object(gathered, ended)
+    return [m for part in gathered for m in part]
 
 
 def _free_port() -> int:

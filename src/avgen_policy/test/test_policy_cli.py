@@ -169,7 +169,11 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
         "- PPO: 8 envs x 32 steps per update and process, 2 process(es) (DD-PPO), 4 epochs x 4 minibatches, "
         "lr 0.0007 and clip 0.2" in md
     )
-    assert "- plateau test of the training reward (`learning_curves`): no training log" in md
+    # a 2-process checkpoint without "metrics_of" predates the gathering of every process's episodes
+    assert (
+        "- plateau test of the training reward (`learning_curves`): no training log "
+        "(the reward of the episodes of process 0)" in md
+    )
     assert_clear_failure(run("ship_model", "--run", str(tmp_path / "nothing"), "--name", "x"), "no best.pt or last.pt")
 
 

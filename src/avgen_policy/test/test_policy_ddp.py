@@ -1,4 +1,5 @@
-"""Data-parallel PPO: two processes (gloo, CPU) give the same update as one process on the same data."""
+"""Data-parallel PPO: two processes (gloo, CPU) give the same update as one process on the same data,
+and train.csv hears of the episodes of both."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import torch.multiprocessing as mp
 
 from avgen_policy.networks import AVWaN, ModelConfig
 from avgen_policy.ppo import PPO, PPOConfig, Rollout
+from avgen_policy.trainer import gather_episodes
 
 SMALL = ModelConfig(hidden=16, map_size=48, audio_channels=(4, 4, 4))
 T, E = 5, 4
@@ -55,8 +57,10 @@ def _worker(rank: int, world: int, port: int, queue) -> None:
     try:
         per = E // world
         params = updated_parameters(slice(rank * per, (rank + 1) * per))
-        if rank == 0:
-            queue.put([p.numpy() for p in params])
+        # rank 0 ended two episodes in the update, rank 1 one (or none, in a second update)
+        ended = [{"reward": 1.0, "success": 1.0}, {"reward": -2.0, "success": 0.0}] if rank == 0 else [{"reward": 5.0}]
+        gathered = [gather_episodes(ended, world), gather_episodes(ended if rank == 0 else [], world)]
+        queue.put((rank, [p.numpy() for p in params] if rank == 0 else None, gathered))
     finally:
         dist.destroy_process_group()
 
@@ -69,9 +73,14 @@ def test_two_processes_match_one_process():
     ctx = mp.get_context("spawn")
     queue = ctx.SimpleQueue()
     procs = mp.start_processes(_worker, args=(2, port, queue), nprocs=2, join=False, start_method="spawn")
-    double = queue.get()  # before joining: a child blocks until its result is read
-    while not procs.join(timeout=60):
+    results = dict((r, (params, gathered)) for r, params, gathered in (queue.get(), queue.get()))
+    while not procs.join(timeout=60):  # joined after reading: a child blocks until its result is read
         pass
+    double = results[0][0]
+    # train.csv's episode metrics: every process's episodes, in rank order, the same on both
+    ended0 = [{"reward": 1.0, "success": 1.0}, {"reward": -2.0, "success": 0.0}]
+    for rank in (0, 1):
+        assert results[rank][1] == [[*ended0, {"reward": 5.0}], ended0]
     torch.manual_seed(0)
     initial = [p.detach() for p in AVWaN(SMALL).parameters()]
     assert any(not torch.allclose(a, b) for a, b in zip(single, initial, strict=True))  # the update did something

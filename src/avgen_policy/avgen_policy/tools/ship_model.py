@@ -63,6 +63,7 @@ def shipped_payload(data: dict, source: Path) -> dict:
             "processes": processes(data),
             "episodes": int(data.get("episodes", 0)),
             "episodes_of": str(data.get("episodes_of", "process 0")),
+            "metrics_of": str(data.get("metrics_of", "process 0")),
             "wall_time_s": float(data.get("elapsed_s", 0.0)),
             "seed": int(data.get("seed", 0)),
             "git": str(data.get("git", "")),
@@ -129,7 +130,8 @@ def markdown(card: dict) -> str:
             )
             or "none"
         ),
-        f"- plateau test of the training reward (`learning_curves`): {plateau_text(card.get('plateau'))}",
+        f"- plateau test of the training reward (`learning_curves`): {plateau_text(card.get('plateau'))}"
+        + (f" (the reward of the episodes of {p.get('metrics_of', 'process 0')})" if p.get("processes", 1) > 1 else ""),
         f"- network: hidden {cfg['model']['hidden']}, map {cfg['model']['map_size']} x {cfg['model']['map_size']}; "
         f"AFSO {'on' if cfg['afso']['enabled'] else 'off'}, mix-up {'on' if cfg['augment']['mixup'] else 'off'}, "
         f"reverse {'on' if cfg['augment']['reverse'] else 'off'}",
