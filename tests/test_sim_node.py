@@ -1,6 +1,6 @@
 """sim_node over DDS: ResetEpisode in its three modes, stamped observations, actions applied only
 when they answer the current step, re-publication after silence, bad requests answered without
-a crash."""
+a crash, run-time parameters (``ros2 param set``) applied or refused with the reason."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ from pathlib import Path
 import pytest
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
 from rosgraph import NodeProcess, Probe
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
@@ -131,3 +133,58 @@ def test_custom_episode_in_a_nav2_map(sim) -> None:
     assert probe.spin_until(lambda: any(s.episode_id == r.episode_id for s in got["status"]), 30.0)
     status = [s for s in got["status"] if s.episode_id == r.episode_id][-1]
     assert "tb3_sandbox" in status.scene_id and status.geodesic_start > 0
+
+
+def set_parameters(probe: Probe, params: AsyncParameterClient, **values) -> list:
+    """Set parameters of sim_node as ``ros2 param set`` does; the results, in the given order."""
+    future = params.set_parameters([Parameter(k.replace("__", "."), value=v) for k, v in values.items()])
+    assert probe.spin_until(future.done, 30.0)
+    return list(future.result().results)
+
+
+def test_run_time_parameters_change_the_running_node(sim) -> None:
+    probe, node, got, action, client = sim
+    params = AsyncParameterClient(probe.node, "sim_node")
+    assert probe.spin_until(params.services_are_ready, 30.0)
+    # bad values and start-up-only parameters are refused with the reason; nothing changes
+    (bad,) = set_parameters(probe, params, republish_after=-1.0)
+    assert not bad.successful and bad.reason == "republish_after: must be positive, got -1.0"
+    (zero,) = set_parameters(probe, params, sim__max_steps=0)
+    assert not zero.successful and "max_steps must be at least 1, got 0" in zero.reason
+    (fixed,) = set_parameters(probe, params, camera_frame="elsewhere")
+    assert not fixed.successful and "camera_frame is read at start-up only: restart sim_node" in fixed.reason
+    assert node.alive(), node.log()
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="test_unheard", index=2)
+    assert r.success and r.max_steps == 500, r.message
+    # max_steps: the running episode keeps its limit, the next one has the new one and ends there
+    (ok,) = set_parameters(probe, params, sim__max_steps=2)
+    assert ok.successful, ok.reason
+    first = r.episode_id
+    r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="test_unheard", index=3)
+    assert r.success and r.max_steps == 2, r.message
+
+    def aborted():
+        return [s for s in got["status"] if s.episode_id == first and s.reason.startswith("aborted")]
+
+    assert probe.spin_until(aborted, 10.0)
+    assert aborted()[-1].max_steps == 500  # the episode that was running when it changed
+    assert probe.spin_until(lambda: got["audio"], 30.0)
+    t0 = convert.seconds(got["audio"][-1].header.stamp)
+    for k in range(2):
+        assert probe.spin_until(lambda k=k: t0 + k in stamps(got["audio"]), 30.0)
+        msg = DiscreteAction(action=DiscreteAction.TURN_LEFT)
+        msg.header.stamp, msg.header.frame_id = convert.stamp(t0 + k), "base_link"
+        action.publish(msg)
+    assert probe.spin_until(
+        lambda: any(s.episode_id == r.episode_id and s.state != EpisodeStatus.STATE_RUNNING for s in got["status"]),
+        30.0,
+    )
+    final = [s for s in got["status"] if s.episode_id == r.episode_id][-1]
+    assert (final.reason, final.step) == ("max_steps", 2)
+    # an accepted value is what the node reports from then on
+    (faster,) = set_parameters(probe, params, republish_after=0.1)
+    assert faster.successful, faster.reason
+    values = params.get_parameters(["republish_after", "sim.max_steps", "camera_frame"])
+    assert probe.spin_until(values.done, 30.0)
+    assert [parameter_value_to_python(v) for v in values.result().values] == [0.1, 2, "camera_depth_optical_frame"]
+    assert node.alive(), node.log()
