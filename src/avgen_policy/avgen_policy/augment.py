@@ -74,4 +74,5 @@ class SoundAugmenter:
             clip = normalise(mixed)
         except Exception:  # two sounds that cancel exactly: keep the first
             clip = clip_a
-        return AugmentedSound(clip, f"mix({key_a},{key_b},{lam:.4f})", (id_a, id_b))
+        # lambda in full (repr round-trips): the audio caches take equal keys for equal clips
+        return AugmentedSound(clip, f"mix({key_a},{key_b},{lam!r})", (id_a, id_b))

@@ -22,12 +22,12 @@ import numpy as np
 
 from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
 from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
-from avgen_planner.planner import STOP_INDEX, PlannerConfig, WaypointPlanner
+from avgen_planner.planner import STOP_INDEX, Lattice, PlannerConfig, WaypointPlanner, lattice_mask
 from avgen_policy.augment import SoundAugmenter
 from avgen_sim.audio import AudioRenderer, render, render_steady
 from avgen_sim.env import BatchedNavEnv, EnvConfig, RewardConfig
 from avgen_sim.episodes import Episode, EpisodeSampler
-from avgen_sim.features import intensity, spectrogram
+from avgen_sim.features import spectrogram
 from avgen_sim.navgraph import STOP
 from avgen_sim.world import SceneLibrary
 
@@ -82,6 +82,9 @@ class AugmentedAudio:
     def heard(self, env: int, listener_xy, yaw: float, step: int) -> np.ndarray:
         return self.renderer.heard(env, listener_xy, yaw, step)
 
+    def heard_intensity(self, env: int, listener_xy, yaw: float, step: int) -> float:
+        return self.renderer.heard_intensity(env, listener_xy, yaw, step)
+
     def alternative_spectrogram(self, env: int, entry, listener_xy, yaw: float, step: int) -> np.ndarray:
         """The same BRIR (same place, same goal) heard with another training sound, drawn fresh."""
         r = self.renderer
@@ -132,6 +135,9 @@ class WaypointEnv:
         self.maps = [OccupancyMap(cfg.occupancy, library.camera) for _ in range(num_envs)]
         self.acoustic = [AcousticMap(cfg.acoustic) for _ in range(num_envs)]
         self.planners = [WaypointPlanner(cfg.planner) for _ in range(num_envs)]
+        # The lattice of each env's navigability mask, handed to its planner with the next waypoint;
+        # forgotten whenever that env's map changes.
+        self._lattices: list[Lattice | None] = [None] * num_envs
         self.decisions = np.zeros(num_envs, dtype=np.int64)
 
     # -- observations -------------------------------------------------------------------------
@@ -139,12 +145,14 @@ class WaypointEnv:
         """Update both maps of ``envs`` from what they see and hear now."""
         map_pose = self.core.map_pose(envs)
         for i, env in enumerate(envs.tolist()):
+            self._lattices[env] = None
             self.maps[env].update(depth[i], pose[i])
-            audio = self.audio.heard(env, map_pose[i, :2], float(map_pose[i, 2]), int(self.core.steps[env]))
-            self.acoustic[env].write(float(pose[i, 0]), float(pose[i, 1]), float(intensity(audio)))
+            value = self.audio.heard_intensity(env, map_pose[i, :2], float(map_pose[i, 2]), int(self.core.steps[env]))
+            self.acoustic[env].write(float(pose[i, 0]), float(pose[i, 1]), value)
 
     def _begin(self, envs: np.ndarray) -> None:
         for env in envs.tolist():
+            self._lattices[env] = None
             self.maps[env].reset()
             self.acoustic[env].reset()
             self.planners[env].reset()  # the planner config's seed, as planner_node does
@@ -163,7 +171,9 @@ class WaypointEnv:
             [pool_max(self.maps[e].egocentric_crop(pose[e], cfg.map_crop), cfg.map_pool) for e in envs.tolist()]
         )
         acoustic = np.stack([self.acoustic[e].egocentric_crop(pose[e]) for e in envs.tolist()])
-        navigable = np.stack([self.planners[e].navigable_mask(self.maps[e], tuple(pose[e])) for e in envs.tolist()])
+        for e in envs.tolist():
+            self._lattices[e] = self.planners[e].navigable_lattice(self.maps[e], tuple(pose[e]))
+        navigable = np.stack([lattice_mask(lattice) for lattice in self._lattices])
         navigable[:, STOP_INDEX] = True
         obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic, "navigable": navigable}
         if self.alternatives:
@@ -198,7 +208,7 @@ class WaypointEnv:
             raise ValueError(f"waypoints must be in 0..80, got {waypoints.tolist()}")
         poses = self.core.odom_pose()
         for env in np.nonzero(active)[0].tolist():
-            self.planners[env].set_waypoint(int(waypoints[env]), tuple(poses[env]))
+            self.planners[env].set_waypoint(int(waypoints[env]), tuple(poses[env]), self._lattices[env])
         reward = np.zeros(E, dtype=np.float64)
         done = np.zeros(E, dtype=bool)
         low_steps = np.zeros(E, dtype=np.int64)

@@ -110,6 +110,7 @@ class AudioRenderer:
         self._episodes: dict[int, _Episode] = {}
         self._audio: OrderedDict[tuple, np.ndarray] = OrderedDict()
         self._features: OrderedDict[tuple, tuple[np.ndarray, float]] = OrderedDict()
+        self._intensities: OrderedDict[tuple, float] = OrderedDict()
         self._audio_cache = audio_cache
 
     def model(self, entry: SceneEntry) -> BRIRModel:
@@ -213,6 +214,20 @@ class AudioRenderer:
         if len(self._audio) > self._audio_cache:
             self._audio.popitem(last=False)
         return audio
+
+    def heard_intensity(self, env_index: int, listener_xy, yaw: float, step: int) -> float:
+        """:func:`intensity` of :meth:`heard` (the acoustic map's value at every low-level step);
+        cached with a longer memory than the audio, 8 bytes an entry."""
+        key = self._key(env_index, listener_xy, yaw, step)
+        value = self._intensities.get(key)
+        if value is not None:
+            self._intensities.move_to_end(key)
+            return value
+        value = float(intensity(self.heard(env_index, listener_xy, yaw, step)))
+        self._intensities[key] = value
+        if len(self._intensities) > 16 * self._audio_cache:
+            self._intensities.popitem(last=False)
+        return value
 
     def render(
         self,

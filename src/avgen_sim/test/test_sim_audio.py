@@ -162,6 +162,25 @@ def test_env_audio_observations_use_the_shared_features():
     assert not np.allclose(obs2["audio"], obs["audio"])
 
 
+def test_heard_intensity_is_the_intensity_of_what_is_heard_and_cached():
+    library = SceneLibrary()
+    eps = load_split("val_unheard")[:2]
+    audio = AudioRenderer()
+    env = BatchedNavEnv(library, eps, 2, EnvConfig(observations=("pose",)), audio=audio, autoreset=False)
+    env.reset(eps)
+    pose = env.map_pose()
+    values = [audio.heard_intensity(e, pose[e, :2], float(pose[e, 2]), 0) for e in range(2)]
+    heard = [audio.heard(e, pose[e, :2], float(pose[e, 2]), 0) for e in range(2)]
+    assert values == [float(intensity(h)) for h in heard] and values[0] != values[1]
+    audio._audio.clear()  # the intensity outlives the audio: a turn back to a pose costs nothing
+    audio.heard = None
+    assert audio.heard_intensity(0, pose[0, :2], float(pose[0, 2]), 0) == values[0]
+    # another sound at the same pose is another value
+    audio.set_clip(0, audio.bank.clip(eps[1].sound_id), eps[1].sound_id)
+    del audio.heard
+    assert audio.heard_intensity(0, pose[0, :2], float(pose[0, 2]), 0) != values[0]
+
+
 def test_sound_bank_is_deterministic_normalised_and_distinct():
     cat = sounds.catalogue()
     assert len(cat) == 102 and len({s.sound_id for s in cat}) == 102
