@@ -381,7 +381,11 @@ def navigable_mask(
 ) -> np.ndarray:
     """(81,) bool: which waypoints have a path on the lattice anchored at ``pose`` (any length,
     within the lattice). The centre (STOP) is always True. This masks the policy's softmax."""
-    lattice = Lattice(occupancy, pose, config, bumps)
+    return lattice_mask(Lattice(occupancy, pose, config, bumps))
+
+
+def lattice_mask(lattice: Lattice) -> np.ndarray:
+    """:func:`navigable_mask` of a lattice already built at the decision pose."""
     R = lattice.radius
     dist = lattice.distances_to((0, 0))  # undirected lattice: reachable from = reachable to
     k = np.arange(_HALF, -_HALF - 1, -1)  # row r -> forward 4 - r, col c -> left 4 - c
@@ -411,13 +415,14 @@ class WaypointPlanner:
         self._path: list[tuple[int, int]] | None = None
         self._taken = 0
         self._last: tuple[tuple[float, float, float], int] | None = None  # (pose, action) of the last step
+        self._handed: tuple[Lattice, int] | None = None  # (lattice, bumps then): set_waypoint's, for one step
 
     def reset(self, seed: int | None = None) -> None:
         """A new episode: forget bumps and the current waypoint; reseed the random actions."""
         self.rng = np.random.default_rng(self.config.seed if seed is None else seed)
         self._bumps.clear()
         self.replans = 0
-        self._goal_xy = self._anchor = self._index = self._path = self._last = None
+        self._goal_xy = self._anchor = self._index = self._path = self._last = self._handed = None
         self._taken = 0
 
     def configure(self, config: PlannerConfig) -> None:
@@ -426,7 +431,7 @@ class WaypointPlanner:
         (its goal moves onto the new lattice) and the actions already taken still count; a new
         ``seed`` reseeds the random actions at the next :meth:`reset`."""
         old, self.config = self.config, config
-        self._path = None
+        self._path = self._handed = None
         if self._anchor is not None and config.grid_size != old.grid_size:
             taken = self._taken
             self._set(self._anchor, self._goal_node)
@@ -444,11 +449,18 @@ class WaypointPlanner:
     def _bump_array(self) -> np.ndarray | None:
         return self.bumps if self.config.bump_memory and self._bumps else None
 
-    def set_waypoint(self, index: int, pose: tuple[float, float, float]) -> np.ndarray:
-        """Start executing waypoint ``index`` chosen at ``pose``; returns its odom (x, y)."""
+    def set_waypoint(self, index: int, pose: tuple[float, float, float], lattice: Lattice | None = None) -> np.ndarray:
+        """Start executing waypoint ``index`` chosen at ``pose``; returns its odom (x, y).
+
+        ``lattice``: the one :meth:`navigable_lattice` built at ``pose`` for this decision, when
+        the map has not changed since; the first :meth:`step` plans on it instead of building the
+        same lattice again (training: a third of the lattices built)."""
         offset = waypoint_offset(index)
         self._index = int(index)
-        return self._set(pose, offset)
+        goal = self._set(pose, offset)
+        if lattice is not None and lattice.anchor == self._anchor and lattice.config == self.config:
+            self._handed = (lattice, len(self._bumps))
+        return goal
 
     def set_goal(self, goal_xy: tuple[float, float], pose: tuple[float, float, float]) -> np.ndarray:
         """Start moving to an odom point (snapped to the lattice anchored at ``pose``)."""
@@ -482,7 +494,12 @@ class WaypointPlanner:
 
     def navigable_mask(self, occupancy: OccupancyMap, pose: tuple[float, float, float]) -> np.ndarray:
         """:func:`navigable_mask` with this planner's bumps."""
-        return navigable_mask(occupancy, pose, self.config, self._bump_array())
+        return lattice_mask(self.navigable_lattice(occupancy, pose))
+
+    def navigable_lattice(self, occupancy: OccupancyMap, pose: tuple[float, float, float]) -> Lattice:
+        """The lattice :meth:`navigable_mask` reads (``lattice_mask`` of it is the mask), to hand
+        to :meth:`set_waypoint` with the decision."""
+        return Lattice(occupancy, pose, self.config, self._bump_array())
 
     def step(self, occupancy: OccupancyMap, pose: tuple[float, float, float]) -> PlanStep:
         """The next action towards the waypoint, given the map and the current odometry pose."""
@@ -490,6 +507,7 @@ class WaypointPlanner:
             raise RuntimeError("no waypoint set: call set_waypoint first")
         pose = _pose(pose)
         self._learn_bump(pose)
+        handed, self._handed = self._handed, None
         taken = self._taken
         empty = np.zeros((0, 2))
         if self._index == STOP_INDEX:
@@ -507,7 +525,9 @@ class WaypointPlanner:
             if not EdgeChecker(occupancy, xy, self.config, self._bump_array()).free(xy[:-1], xy[1:]).all():
                 path = None
         if path is None:
-            lattice = self.lattice(occupancy)
+            # a lattice handed over with the waypoint holds as long as no bump was learned since
+            fresh = handed is not None and handed[1] == len(self._bumps)
+            lattice = handed[0] if fresh else self.lattice(occupancy)
             path = lattice.plan(node, heading, goal)
             self.replans += 1
             if path is None:

@@ -576,3 +576,33 @@ def test_episode_end_to_end_with_batched_env():
             break
     assert stopped and success
     assert env.steps[0] <= 3 * episode.oracle_actions
+
+
+def test_a_lattice_handed_with_the_waypoint_is_planned_on_only_while_it_holds(monkeypatch):
+    m = blank_map()
+    block(m, 2.5, -0.2, 3.2, 0.2)  # between (2, 0) and (4, 0)
+    built = []
+    init = Lattice.__init__
+    monkeypatch.setattr(Lattice, "__init__", lambda self, *a, **k: (built.append(1), init(self, *a, **k))[1])
+    here = (0.0, 0.0, 0.0)
+
+    def first_step(planner: WaypointPlanner, index: int, lattice: Lattice | None):
+        """The first step of a waypoint, and the lattices it built."""
+        planner.set_waypoint(index, here, lattice)
+        n = len(built)
+        return planner.step(m, here), len(built) - n
+
+    planner = WaypointPlanner()
+    s, new = first_step(planner, waypoint_index(4, 0), planner.navigable_lattice(m, here))
+    assert new == 0 and len(s.path) - 1 == 6 and planner.replans == 1  # around the block, on the handed lattice
+    # after a MOVE_FORWARD that did not move, the first step learns a bump: the handed lattice is stale
+    planner = WaypointPlanner()
+    s, _ = first_step(planner, waypoint_index(1, 0), None)
+    assert s.action == MOVE_FORWARD
+    s, new = first_step(planner, waypoint_index(2, 0), planner.navigable_lattice(m, here))
+    assert len(planner.bumps) == 1 and new == 1
+    # a lattice of another pose, or of other settings, is not taken
+    _, new = first_step(WaypointPlanner(), waypoint_index(2, 0), Lattice(m, (1.0, 0.0, 0.0)))
+    assert new == 1
+    _, new = first_step(WaypointPlanner(PlannerConfig(lattice_radius=8)), waypoint_index(2, 0), Lattice(m, here))
+    assert new == 1
