@@ -9,7 +9,4 @@ base:
   augment: {mixup: true, reverse: true, alpha: 1.0, reverse_prob: 0.5}
 presets:
   cpu:
-    # 400 updates, not av_wan's 450: at about 6.1 s per update (AFSO's extra audio encoder) 450 would not fit
-    # into the 45 minutes; av_gen's reward was flat from update 251 of 400 (`learning_curves`).
-    ppo: {updates: 400}
     afso: {batch: 128}

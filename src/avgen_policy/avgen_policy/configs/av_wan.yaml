@@ -32,5 +32,5 @@ presets:
     env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 12.0, distance_reward_scale: 1.0,
           wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 64}
-    ppo: {num_envs: 8, num_steps: 32, updates: 450, lr: 7.0e-4, clip: 0.2, minibatches: 4}
+    ppo: {num_envs: 8, num_steps: 32, updates: 400, lr: 7.0e-4, clip: 0.2, minibatches: 4}
     train: {val_every: 100, val_episodes: 50, checkpoint_every: 25, max_minutes: 45, nproc: 2}
