@@ -231,7 +231,14 @@ class Trainer:
             self.decisions += T * E * self.world
             self.elapsed = time.monotonic() - start
             rate = T * E * self.world / max(time.monotonic() - t0, 1e-9)
+            out_of_time = cfg.train.max_minutes > 0 and self.elapsed > 60 * cfg.train.max_minutes
+            if self.world > 1:  # every process stops after the same update, or one waits for the others forever
+                flag = torch.tensor([int(out_of_time)])
+                dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+                out_of_time = bool(flag.item())
             if self.rank != 0:
+                if out_of_time:
+                    break
                 continue
             recent = list(self.recent)
             row = {
@@ -254,7 +261,6 @@ class Trainer:
             bar.set_postfix(dps=f"{rate:.0f}", R=f"{row['reward']:.2f}", SPL=f"{row['spl']:.2f}", SR=f"{row['sr']:.2f}")
             last_stats = row
             n = self.ppo.update_count
-            out_of_time = cfg.train.max_minutes > 0 and self.elapsed > 60 * cfg.train.max_minutes
             if n % cfg.train.val_every == 0 or (n == total and self.validate_at_end) or out_of_time:
                 val = self.validate()
                 self._csv(
@@ -316,6 +322,7 @@ def _worker(
     dist.init_process_group(backend, init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
     try:
         Trainer(config, out_dir, seed, resume, rank, world, max_updates=max_updates).run()
+        dist.barrier()  # rank 0 writes the last checkpoint: the group outlives every process's last collective
     finally:
         dist.destroy_process_group()
 

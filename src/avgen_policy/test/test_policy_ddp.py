@@ -61,6 +61,7 @@ def _worker(rank: int, world: int, port: int, queue) -> None:
         ended = [{"reward": 1.0, "success": 1.0}, {"reward": -2.0, "success": 0.0}] if rank == 0 else [{"reward": 5.0}]
         gathered = [gather_episodes(ended, world), gather_episodes(ended if rank == 0 else [], world)]
         queue.put((rank, [p.numpy() for p in params] if rank == 0 else None, gathered))
+        dist.barrier()  # neither process tears the group down while the other still uses it
     finally:
         dist.destroy_process_group()
 
