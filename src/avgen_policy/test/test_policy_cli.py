@@ -42,6 +42,7 @@ def av_wan_run(tmp_path_factory) -> Path:
     ("args", "needle"),
     [
         (["--set", "ppo.lrr=0.1"], "unknown key 'ppo.lrr'"),
+        (["--set", "ppo.lrr=0.1", "--set", "ppo.lr=1e-3"], "unknown key 'ppo.lrr'"),  # a second --set adds
         (["--set", "ppo.num_envs=four"], "ppo.num_envs: expected an integer"),
         (["--set", "ppo.lr"], "--set expects key=value"),
         (["--config", "av_gem"], "unknown config 'av_gem'"),

@@ -69,7 +69,12 @@ def main(argv: list[str] | None = None) -> int:
         help="data-parallel processes (DD-PPO over torch.distributed); default: the preset's train.nproc",
     )
     p.add_argument(
-        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="override config values, e.g. ppo.updates=50"
+        "--set",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override config values, e.g. --set ppo.updates=50 ppo.lr=1e-3 (repeatable; each one counts)",
     )
     p.add_argument(
         "--max-updates", type=int, help="stop after this many updates (the schedules still span the config's)"
