@@ -47,9 +47,16 @@ def sim(tmp_path):
 
 
 def reset(probe: Probe, client, **fields) -> ResetEpisode.Response:
-    future = client.call_async(ResetEpisode.Request(**fields))
-    assert probe.spin_until(future.done, 30.0)
-    return future.result()
+    """Call ResetEpisode; sent again after 5 s without an answer, up to 30 s. A request sent just
+    after discovery can be lost while the client's response reader is still being matched (a
+    clean-clone CI run lost the first request of a test this way); resets are safe to repeat."""
+    request = ResetEpisode.Request(**fields)
+    for _ in range(6):
+        future = client.call_async(request)
+        if probe.spin_until(future.done, 5.0):
+            return future.result()
+        client.remove_pending_request(future)
+    raise AssertionError(f"no answer to ResetEpisode {fields} within 30 s")
 
 
 def stamps(msgs) -> set[float]:
