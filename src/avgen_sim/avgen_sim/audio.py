@@ -257,7 +257,11 @@ class AudioRenderer:
             cached = self._features.get(key)
             if cached is None:
                 audio = self.heard(env, listener_xy[i], float(listener_yaw[i]), int(step[i]))
-                cached = (spectrogram(audio), float(intensity(audio)))
+                # the intensity from its own cache: the acoustic map usually asked for it already
+                cached = (
+                    spectrogram(audio),
+                    self.heard_intensity(env, listener_xy[i], float(listener_yaw[i]), int(step[i])),
+                )
                 self._features[key] = cached
                 if len(self._features) > 4 * self._audio_cache:
                     self._features.popitem(last=False)
