@@ -340,7 +340,7 @@ class OccupancyMap:
         if window is None:
             return (self.occupied >= t) & (self.explored >= t)
         n = self.config.global_cells
-        r0, r1, c0, c1 = (int(np.clip(v, 0, n)) for v in window)
+        r0, r1, c0, c1 = (min(max(int(v), 0), n) for v in window)
         return (self.occupied[r0:r1, c0:c1] >= t) & (self.explored[r0:r1, c0:c1] >= t)
 
     # -- as an OccupancyGrid ---------------------------------------------------------------------

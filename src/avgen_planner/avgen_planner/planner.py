@@ -41,6 +41,7 @@ path's edges); a step that (re)plans 0.84 ms (lattice 0.47 ms + BFS and fewest-t
 from __future__ import annotations
 
 import enum
+import functools
 import itertools
 from dataclasses import dataclass
 
@@ -54,6 +55,8 @@ NUM_WAYPOINTS = WAYPOINT_GRID * WAYPOINT_GRID
 STOP_INDEX = NUM_WAYPOINTS // 2  # 40: the agent's own cell
 _HALF = WAYPOINT_GRID // 2
 DIRECTIONS = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)  # (da, db) per lattice direction
+# row d of x[_LEFT_OF] is row d + 1 of x (the heading a left turn from d gives), and so on
+_LEFT_OF, _RIGHT_OF, _BEHIND = np.array([1, 2, 3, 0]), np.array([3, 0, 1, 2]), np.array([2, 3, 0, 1])
 
 
 # -- waypoints ---------------------------------------------------------------------------------
@@ -228,9 +231,7 @@ class Lattice:
             # moving in direction d onto a node one hop closer keeps heading d
             ok = open_flat[:, layer] & (flat_dist[nbl] == k - 1)
             fwd = np.where(ok, np.take_along_axis(turns, nbl, axis=1), big)
-            turns[:, layer] = np.minimum.reduce(
-                [fwd, np.roll(fwd, -1, axis=0) + 1, np.roll(fwd, 1, axis=0) + 1, np.roll(fwd, 2, axis=0) + 2]
-            )
+            turns[:, layer] = np.minimum.reduce([fwd, fwd[_LEFT_OF] + 1, fwd[_RIGHT_OF] + 1, fwd[_BEHIND] + 2])
         return turns[:, :-1].reshape(4, n, n)
 
     def _neighbour_index(self) -> np.ndarray:
@@ -315,18 +316,13 @@ class EdgeChecker:
             window = grown
         self.blocked = window
         self.offset = (r0, c0)
-        self.bumps = np.zeros((0, 2)) if bumps is None else np.asarray(bumps, dtype=np.float64).reshape(-1, 2)
-        steps = int(np.ceil(cfg.grid_size / (0.5 * res))) + 1
-        self._t = np.linspace(0.0, 1.0, steps)
+        self.bumps = _bump_points(bumps)
 
     def free(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Bool (...) for segments p[...] -> q[...] (odom, shape (..., 2))."""
         p = np.asarray(p, dtype=np.float64)
         q = np.asarray(q, dtype=np.float64)
-        t = self._t
-        xs = p[..., 0, None] + (q[..., 0] - p[..., 0])[..., None] * t
-        ys = p[..., 1, None] + (q[..., 1] - p[..., 1])[..., None] * t
-        row, col = self.occupancy.world_to_cell(xs, ys)
+        row, col = _sample_cells(self.occupancy, p, q, self.config)
         row = row - self.offset[0]
         col = col - self.offset[1]
         h, w = self.blocked.shape
@@ -336,12 +332,65 @@ class EdgeChecker:
         else:
             hit = ~ok
             hit[ok] = self.blocked[row[ok], col[ok]]
-        free = ~hit.any(axis=-1)
-        if len(self.bumps):
-            mid = 0.5 * (p + q)
-            d = np.hypot(mid[..., None, 0] - self.bumps[:, 0], mid[..., None, 1] - self.bumps[:, 1])
-            free &= ~(d < 0.25 * self.config.grid_size).any(axis=-1)
-        return free
+        return ~hit.any(axis=-1) & ~_near_bump(p, q, self.bumps, self.config)
+
+
+def _bump_points(bumps: np.ndarray | None) -> np.ndarray:
+    return np.zeros((0, 2)) if bumps is None else np.asarray(bumps, dtype=np.float64).reshape(-1, 2)
+
+
+@functools.lru_cache(maxsize=8)
+def _ramp(steps: int) -> np.ndarray:
+    t = np.linspace(0.0, 1.0, steps)
+    t.flags.writeable = False
+    return t
+
+
+def _sample_cells(occupancy: OccupancyMap, p: np.ndarray, q: np.ndarray, cfg: PlannerConfig):
+    """(row, col) cells (..., S) of the samples of segments p -> q, half a cell apart, ends included."""
+    t = _ramp(int(np.ceil(cfg.grid_size / (0.5 * occupancy.config.cell_size))) + 1)
+    xs = p[..., 0, None] + (q[..., 0] - p[..., 0])[..., None] * t
+    ys = p[..., 1, None] + (q[..., 1] - p[..., 1])[..., None] * t
+    return occupancy.world_to_cell(xs, ys)
+
+
+def _near_bump(p: np.ndarray, q: np.ndarray, bumps: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
+    """Bool (...): the segment's midpoint is within a quarter grid step of a bump."""
+    if not len(bumps):
+        return np.zeros(p.shape[:-1], dtype=bool)
+    mid = 0.5 * (p + q)
+    d = np.hypot(mid[..., None, 0] - bumps[:, 0], mid[..., None, 1] - bumps[:, 1])
+    return (d < 0.25 * cfg.grid_size).any(axis=-1)
+
+
+def segments_free(
+    occupancy: OccupancyMap,
+    p: np.ndarray,
+    q: np.ndarray,
+    config: PlannerConfig | None = None,
+    bumps: np.ndarray | None = None,
+) -> np.ndarray:
+    """``EdgeChecker(occupancy, extent, config, bumps).free(p, q)`` for a few segments: the same
+    answer, read from the map at the samples (and their dilation disks) instead of building the
+    dilated block around them. A kept plan is checked this way at every step: its 1-10 edges
+    need a few hundred cells, the block a few thousand."""
+    cfg = config or PlannerConfig()
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    row, col = _sample_cells(occupancy, p, q, cfg)
+    res = occupancy.config.cell_size
+    k = int(np.floor(cfg.agent_radius / res + 1e-9))
+    if k > 0:
+        di, dj = np.mgrid[-k : k + 1, -k : k + 1]
+        disk = np.hypot(di, dj) * res <= cfg.agent_radius + 1e-9
+        row = (row[..., None] + di[disk]).reshape(*row.shape[:-1], -1)
+        col = (col[..., None] + dj[disk]).reshape(*col.shape[:-1], -1)
+    n_rows, n_cols = occupancy.shape
+    inside = (row >= 0) & (row < n_rows) & (col >= 0) & (col < n_cols)  # outside the map is blocked
+    r, c = np.where(inside, row, 0), np.where(inside, col, 0)
+    thr = occupancy.config.obstacle_threshold
+    hit = ~inside | ((occupancy.occupied[r, c] >= thr) & (occupancy.explored[r, c] >= thr))
+    return ~hit.any(axis=-1) & ~_near_bump(p, q, _bump_points(bumps), cfg)
 
 
 def _direction(p: tuple[int, int], q: tuple[int, int]) -> int:
@@ -522,7 +571,7 @@ class WaypointPlanner:
         path = path[path.index(node) :] if path is not None and node in path else None
         if path is not None:  # keep the plan while the map shows it open (checking only its edges)
             xy = self._node_xy_list(path)
-            if not EdgeChecker(occupancy, xy, self.config, self._bump_array()).free(xy[:-1], xy[1:]).all():
+            if not segments_free(occupancy, xy[:-1], xy[1:], self.config, self._bump_array()).all():
                 path = None
         if path is None:
             # a lattice handed over with the waypoint holds as long as no bump was learned since
@@ -561,11 +610,10 @@ class WaypointPlanner:
             choices.append(MOVE_FORWARD)
         return int(self.rng.choice(choices))
 
-    def _node_xy(self, node: tuple[int, int]) -> np.ndarray:
+    def _node_xy_list(self, nodes: list[tuple[int, int]]) -> np.ndarray:
+        """(P, 2) odom (x, y) of lattice nodes of the current waypoint."""
         x, y, yaw = self._anchor
         g = self.config.grid_size
         c, s = np.cos(yaw), np.sin(yaw)
-        return np.array([x + g * (c * node[0] - s * node[1]), y + g * (s * node[0] + c * node[1])])
-
-    def _node_xy_list(self, nodes: list[tuple[int, int]]) -> np.ndarray:
-        return np.array([self._node_xy(p) for p in nodes]).reshape(-1, 2)
+        ab = np.asarray(nodes, dtype=np.float64).reshape(-1, 2)
+        return np.column_stack([x + g * (c * ab[:, 0] - s * ab[:, 1]), y + g * (s * ab[:, 0] + c * ab[:, 1])])

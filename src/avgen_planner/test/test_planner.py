@@ -18,11 +18,13 @@ from avgen_planner.planner import (
     STOP_INDEX,
     TURN_LEFT,
     TURN_RIGHT,
+    EdgeChecker,
     Lattice,
     PlannerConfig,
     PlanStatus,
     WaypointPlanner,
     navigable_mask,
+    segments_free,
     snap_pose,
     waypoint_index,
     waypoint_offset,
@@ -305,6 +307,32 @@ def test_rotated_continuous_lattice_is_blocked_by_walls():
     goal_xy = node_xy(anchor, (4, 0))
     assert goal_xy[0] > 2.0
     assert lattice.plan((0, 0), 0, (4, 0)) is None  # the wall spans the lattice
+
+
+@pytest.mark.parametrize("agent_radius", [0.0, 0.1, 0.25])
+def test_segment_check_of_a_kept_plan_agrees_with_the_edge_checker(agent_radius):
+    """segments_free (a kept plan's check at every step) answers as EdgeChecker.free does:
+    obstacles, their dilation, the map's edge and bumps; on oblique and off-grid segments."""
+    m = random_map(7, density=0.02)
+    cfg = PlannerConfig(agent_radius=agent_radius)
+    rng = np.random.default_rng(1)
+    # 400 random unit segments (some leave the 40 m map) and axis-aligned runs of a path
+    p = rng.uniform(-21.0, 21.0, size=(400, 2))
+    angle = rng.uniform(-np.pi, np.pi, size=400)
+    q = p + np.column_stack([np.cos(angle), np.sin(angle)])
+    path = np.column_stack([np.arange(-6.0, 7.0), np.full(13, 0.4)])
+    bumps = np.array([[0.9, 0.4], [-3.5, 0.4], [5.0, 5.0]])
+    for a, b, bump in ((p, q, None), (path[:-1], path[1:], None), (path[:-1], path[1:], bumps), (p, q, bumps)):
+        extent = np.concatenate([a, b])
+        expected = EdgeChecker(m, extent, cfg, bump).free(a, b)
+        got = segments_free(m, a, b, cfg, bump)
+        assert got.shape == expected.shape
+        np.testing.assert_array_equal(got, expected)
+    assert 0 < segments_free(m, p, q, cfg).sum() < len(p)  # both answers occur
+    outside = segments_free(m, np.array([[19.9, 0.0]]), np.array([[20.9, 0.0]]), cfg)
+    assert not outside.any()  # leaving the map is blocked
+    bump_on_first = np.array([[0.5 * (path[0, 0] + path[1, 0]), 0.4]])
+    assert not segments_free(m, path[:2], path[1:3], cfg, bump_on_first)[0]  # a bump blocks its edge
 
 
 # -- masks -------------------------------------------------------------------------------------
