@@ -50,7 +50,9 @@ Cost (measured with ``time.perf_counter`` over 4000 calls on a shared 2-core dev
 median 0.30 ms (p95 0.5 ms), :func:`depth_to_points` 0.06 ms, :meth:`OccupancyMap.local_map`
 0.19 ms, :meth:`OccupancyMap.egocentric_crop` 0.33 ms at 200 x 200 and 1.7 ms at 400 x 400. The
 update only touches the block of cells its points fall in (<= 63 x 63 at 3.1 m), so its cost does
-not grow with the global map size; no pixel subsampling is needed.
+not grow with the global map size; no pixel subsampling is needed. On a slower development VM
+(CPU time, 900 updates in a training scene at node poses) the update takes 0.34 ms: 0.45 ms before
+it masked the pixels above the band in the same pass as the invalid ones (``band_points``).
 """
 
 from __future__ import annotations
@@ -136,6 +138,18 @@ class DepthProjector:
         down = (v - cam.cy) / f  # downward offset per metre of depth (row v below centre -> positive)
         self._left = np.broadcast_to(left[None, :], (len(v), len(u))).ravel().astype(np.float32)
         self._down = np.broadcast_to(down[:, None], (len(v), len(u))).ravel().astype(np.float32)
+
+    def band_points(self, depth: np.ndarray, top: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Forward, left, up (float32, as :meth:`points`) of the valid pixels at most ``top`` high:
+        one mask and one gather for the occupancy update (the ceiling never reaches it)."""
+        depth = _check_depth(depth, self.camera)
+        z = depth[:: self.stride, :: self.stride].ravel()
+        up = np.float32(self.camera.sensor_height) - z * self._down  # NaN where z is NaN
+        with np.errstate(invalid="ignore"):
+            # the height is compared in float64, as the float64 points of points_in_odom are
+            keep = np.isfinite(z) & (z > 0) & (z <= self.max_depth) & (up <= np.float64(top))
+        z = z[keep].astype(np.float32, copy=False)
+        return z, z * self._left[keep], up[keep]
 
     def points(self, depth: np.ndarray) -> np.ndarray:
         """(3, N) float32 rows forward, left, up (height above the floor) of the valid pixels.
@@ -292,14 +306,11 @@ class OccupancyMap:
         """Fuse one depth image (H, W) or (H, W, 1) taken at odometry pose (x, y, yaw)."""
         cfg = self.config
         px, py, yaw = _check_pose(pose)
-        fwd, left, up = self.projector.points(depth)
         lo, hi = cfg.obstacle_band
         # Points above the band (ceiling, wall cabinets) say nothing about the floor plan below them;
         # dropping them first leaves less to transform. The arithmetic is points_in_odom's and
         # world_to_cell's, in float64, so the cells are the same.
-        up = up.astype(np.float64)
-        low = up <= hi
-        fwd, left, up = fwd[low].astype(np.float64), left[low].astype(np.float64), up[low]
+        fwd, left, up = (v.astype(np.float64) for v in self.projector.band_points(depth, hi))
         c, s = np.cos(yaw), np.sin(yaw)
         ox, oy = cfg.origin
         res = cfg.cell_size

@@ -362,3 +362,34 @@ def test_local_map_function_takes_points():
     assert lm[OCCUPIED, 30 - 10, 15] == 1.0  # forward 1 m, height 0.5: occupied
     assert lm[EXPLORED, 30 - 20, 15 + 5] == 1.0 and lm[OCCUPIED, 30 - 20, 15 + 5] == 0.0  # floor, right
     assert lm[EXPLORED, 30 - 5, 15] == 0.0  # above the band: ignored
+
+
+def test_update_marks_the_cells_of_points_in_odom(home):
+    """A first update explores exactly the cells of its points at or below the band's top (as
+    points_in_odom and world_to_cell compute them) and occupies those inside the band; invalid
+    pixels and continuous, oblique poses included."""
+    rng = np.random.default_rng(3)
+    lo, hi = CFG.obstacle_band
+    for k in range(12):
+        x, y = home.graph.positions[rng.integers(home.graph.num_nodes)]
+        pose = (x + rng.uniform(-0.2, 0.2), y + rng.uniform(-0.2, 0.2), rng.uniform(-np.pi, np.pi))
+        depth = home.depth.render(*pose)
+        if k % 3 == 0:
+            depth[rng.random(depth.shape) < 0.2] = np.nan
+            depth[rng.random(depth.shape) < 0.05] = 0.0
+        m = OccupancyMap()
+        m.update(depth, pose)
+        pts = m.points_in_odom(depth, pose)
+        low = pts[2] <= hi
+        rows, cols = m.world_to_cell(pts[0, low], pts[1, low])
+        explored = np.zeros(m.shape, dtype=bool)
+        explored[rows, cols] = True
+        occupied = np.zeros(m.shape, dtype=bool)
+        band = pts[2, low] >= lo
+        occupied[rows[band], cols[band]] = True
+        np.testing.assert_array_equal(m.explored == 1.0, explored)
+        np.testing.assert_array_equal(m.occupied == 1.0, occupied)
+        assert occupied.any() and (explored & ~occupied).any()
+    fwd, left, up = m.projector.band_points(depth, hi)
+    full = m.projector.points(depth)
+    np.testing.assert_array_equal(np.stack([fwd, left, up]), full[:, full[2].astype(np.float64) <= hi])
