@@ -165,20 +165,12 @@ class Trainer:
             w.writerow(row)
 
     def validate(self) -> dict:
-        episodes = load_split("val_unheard")[: self.config.train.val_episodes]
-        self.policy.eval()
-        rows, _, _ = evaluate(
-            "",
-            episodes,
-            num_envs=min(8, len(episodes)),
-            library=self.library,
-            bank=self.env.audio.renderer.bank,
-            seed=0,
-            progress=False,
-            config=self.config,
-            policy=self.policy,
-        )
-        self.policy.train()
+        """Means over the ``val_episodes`` first episodes of ``val_unheard``. With DD-PPO every
+        process runs its share (every world-th episode) and the rows are gathered: the same
+        episodes, in about 1 / world of the time (the policy is the same on every process)."""
+        rows = validation_rows(self, self.rank, self.world)
+        if self.world > 1:
+            rows = gather_episodes(rows, self.world)
         return {k: float(np.mean([r[k] for r in rows])) for k in ("spl", "success", "sna", "distance_to_goal")}
 
     # -- the loop -------------------------------------------------------------------------------
@@ -236,7 +228,11 @@ class Trainer:
                 flag = torch.tensor([int(out_of_time)])
                 dist.all_reduce(flag, op=dist.ReduceOp.MAX)
                 out_of_time = bool(flag.item())
+            n = self.ppo.update_count
+            validating = n % cfg.train.val_every == 0 or (n == total and self.validate_at_end) or out_of_time
             if self.rank != 0:
+                if validating:
+                    self.validate()  # this process's share; process 0 logs the gathered means
                 if out_of_time:
                     break
                 continue
@@ -260,8 +256,7 @@ class Trainer:
             bar.update(1)
             bar.set_postfix(dps=f"{rate:.0f}", R=f"{row['reward']:.2f}", SPL=f"{row['spl']:.2f}", SR=f"{row['sr']:.2f}")
             last_stats = row
-            n = self.ppo.update_count
-            if n % cfg.train.val_every == 0 or (n == total and self.validate_at_end) or out_of_time:
+            if validating:
                 val = self.validate()
                 self._csv(
                     "val.csv",
@@ -292,6 +287,30 @@ class Trainer:
         if writer is not None:
             writer.close()
         return last_stats
+
+
+def validation_rows(trainer: Trainer, rank: int = 0, world: int = 1) -> list[dict]:
+    """Per-episode rows of process ``rank``'s share of the validation episodes (none when there
+    are fewer episodes than processes)."""
+    episodes = load_split("val_unheard")[: trainer.config.train.val_episodes][rank::world]
+    if not episodes:
+        return []
+    trainer.policy.eval()
+    try:
+        rows, _, _ = evaluate(
+            "",
+            episodes,
+            num_envs=min(8, len(episodes)),
+            library=trainer.library,
+            bank=trainer.env.audio.renderer.bank,
+            seed=0,
+            progress=False,
+            config=trainer.config,
+            policy=trainer.policy,
+        )
+    finally:
+        trainer.policy.train()
+    return rows
 
 
 def gather_episodes(ended: list[dict], world: int) -> list[dict]:
