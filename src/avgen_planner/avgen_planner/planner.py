@@ -35,7 +35,9 @@ Cost (``time.perf_counter`` medians over 1000 calls on a shared 2-core developme
 config, a map of procedural home 12): a step that keeps its plan 0.1 ms (it checks only the
 path's edges); a step that (re)plans 0.84 ms (lattice 0.47 ms + BFS and fewest-turn pass
 0.5 ms); :func:`navigable_mask` 0.68 ms. Over closed-loop runs in the simulator a step averages
-0.36 ms (p95 1.2 ms).
+0.36 ms (p95 1.2 ms). Later, on a slower VM (CPU time, 500 calls, 21 x 21 lattice): building a
+lattice 0.50 ms, its mask 0.05 ms since reachability is one labelling pass (0.40 ms as a BFS
+wavefront).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from avgen_perception.occupancy import OccupancyMap
 
@@ -212,6 +215,21 @@ class Lattice:
             if until is not None and self.contains(until) and new[until[0] + R, until[1] + R]:
                 break
         return dist
+
+    def reachable(self) -> np.ndarray:
+        """(n, n) bool: the nodes with a path from the anchor (any length; edges are undirected).
+
+        As the connected component of the anchor in an image at twice the lattice's resolution:
+        nodes on even pixels, each open edge on the pixel between its nodes; one labelling pass
+        instead of a wavefront loop of up to 2 * (n - 1) layers (0.4 ms at 21 x 21)."""
+        n, R = self.size, self.radius
+        image = np.zeros((2 * n - 1, 2 * n - 1), dtype=bool)
+        image[::2, ::2] = True
+        image[1::2, ::2] = self.open[0, :-1, :]  # edge (i, j) - (i + 1, j)
+        image[::2, 1::2] = self.open[1, :, :-1]  # edge (i, j) - (i, j + 1)
+        labels, _ = ndimage.label(image)  # 4-connected: an edge pixel touches only its two nodes
+        nodes = labels[::2, ::2]
+        return nodes == nodes[R, R]
 
     def turns_to(self, dist: np.ndarray, up_to: int | None = None) -> np.ndarray:
         """(4, n, n) fewest turns along a shortest path to the goal from (heading, node); a large
@@ -436,9 +454,8 @@ def navigable_mask(
 def lattice_mask(lattice: Lattice) -> np.ndarray:
     """:func:`navigable_mask` of a lattice already built at the decision pose."""
     R = lattice.radius
-    dist = lattice.distances_to((0, 0))  # undirected lattice: reachable from = reachable to
     k = np.arange(_HALF, -_HALF - 1, -1)  # row r -> forward 4 - r, col c -> left 4 - c
-    mask = dist[np.ix_(k + R, k + R)] >= 0
+    mask = lattice.reachable()[np.ix_(k + R, k + R)]
     out = mask.ravel()
     out[STOP_INDEX] = True
     return out

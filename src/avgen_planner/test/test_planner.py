@@ -336,6 +336,21 @@ def test_segment_check_of_a_kept_plan_agrees_with_the_edge_checker(agent_radius)
 
 
 # -- masks -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("density", [0.004, 0.03, 0.08])
+def test_reachable_nodes_are_those_the_wavefront_reaches(density):
+    """Lattice.reachable (the labelling the mask uses) against distances_to's BFS, on sparse to
+    cluttered maps (0.08: walled-in pockets) and oblique anchors."""
+    pockets = 0
+    for seed in range(3):
+        m = random_map(seed, density)
+        for yaw in (0.0, 0.3, 1.7):
+            lattice = Lattice(m, (0.2, -0.1, yaw), PlannerConfig())
+            reach = lattice.reachable()
+            np.testing.assert_array_equal(reach, lattice.distances_to((0, 0)) >= 0)
+            pockets += int((~reach).any())
+    assert pockets > 0  # some nodes were unreachable: the comparison covered both answers
+
+
 @pytest.mark.parametrize("seed", [3, 4])
 def test_navigable_mask_is_lattice_reachability(seed):
     m = random_map(seed, density=0.01)
