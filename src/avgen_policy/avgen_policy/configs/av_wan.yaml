@@ -28,8 +28,10 @@ presets:
     # 400 updates with validation every 100 took 37 (av_wan) and 41 (av_gen) minutes; av_gen's mean training
     # reward was flat from update 251, av_wan's still rose by 6 % of its gain over the last 50 updates
     # (`learning_curves`). With one process each, side by side, the same 400 updates took 31 and 38 minutes and
-    # both rewards were still rising at the end. More updates do not fit: on a slower machine a 450-update run
-    # was on course for 47 minutes (6.3 s per update after update 150, 40-60 s per validation).
+    # both rewards were still rising at the end. On a slower machine a 450-update run was on course for 47
+    # minutes (6.3 s per update after update 150, 40-60 s per validation); after later hot-path work (706b7f2)
+    # the 400-update run took 35 minutes there (4.6-5.0 s per update after update 300, 25-40 s per
+    # validation), which leaves room for about 100 more updates in 45 minutes (not tried).
     env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 12.0, distance_reward_scale: 1.0,
           wrong_stop_distance_scale: 1.0}
     model: {hidden: 128, map_size: 64}
