@@ -141,7 +141,7 @@ class DepthProjector:
 
     def band_points(self, depth: np.ndarray, top: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Forward, left, up (float32, as :meth:`points`) of the valid pixels at most ``top`` high:
-        one mask and one gather for the occupancy update (the ceiling never reaches it)."""
+        one mask and one gather for the occupancy update, which ignores the points above the band."""
         depth = _check_depth(depth, self.camera)
         z = depth[:: self.stride, :: self.stride].ravel()
         up = np.float32(self.camera.sensor_height) - z * self._down  # NaN where z is NaN
