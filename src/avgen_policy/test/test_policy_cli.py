@@ -150,6 +150,21 @@ def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
     assert "| oracle | test_unheard | 3 |" in r.stdout
 
 
+def test_evaluate_in_two_processes_gives_the_same_rows_and_exits_cleanly(tmp_path: Path) -> None:
+    """--nproc splits the episodes over worker processes: the rows come back in episode order and
+    equal the one-process rows, and the workers shut down without a leaked-semaphore warning."""
+    rows = {}
+    for nproc in ("1", "2"):
+        out = tmp_path / f"oracle_{nproc}.json"
+        args = ["--checkpoint", "oracle", "--split", "val_unheard", "--episodes", "4", "--nproc", nproc]
+        r = run("evaluate", *args, "--json", str(out))
+        assert r.returncode == 0, r.stderr
+        assert "leaked" not in r.stderr, r.stderr
+        rows[nproc] = json.loads(out.read_text())["rows"]
+    assert [row["episode_id"] for row in rows["2"]] == [f"val_unheard/{i:04d}" for i in range(4)]
+    assert rows["2"] == rows["1"]
+
+
 def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) -> None:
     (av_wan_run / "command.txt").write_text("ros2 run avgen_policy train --config av_wan --out somewhere\n")
     r = run("ship_model", "--run", str(av_wan_run), "--name", "tiny", "--episodes", "2", "--out", str(tmp_path))

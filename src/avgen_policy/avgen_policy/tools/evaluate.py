@@ -90,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         with get_context("spawn").Pool(nproc) as pool:
             results = pool.map(_slice, [(agent, c, args.envs, folder, args.seed + i) for i, c in enumerate(chunks)])
+            pool.close()  # let the workers exit on their own: terminate() leaks their semaphores (a warning)
+            pool.join()
     rows_by_id, trajectories = {}, {}
     for rows, traj in results:
         rows_by_id.update({r["episode_id"]: r for r in rows})
