@@ -199,6 +199,7 @@ class PPO:
             "afso_loss": 0.0,
             "approx_kl": 0.0,
             "clip_fraction": 0.0,
+            "stop_prob": 0.0,
         }
         per_mb = E // cfg.minibatches
         n = 0
@@ -242,6 +243,9 @@ class PPO:
                     log_ratio = new_log_probs - old_log_probs[:, envs]
                     stats["approx_kl"] += float(((log_ratio.exp() - 1) - log_ratio).mean())
                     stats["clip_fraction"] += float(((log_ratio.exp() - 1).abs() > clip).float().mean())
+                    # A policy whose STOP has died (~2e-4 everywhere) can never meet the success reward:
+                    # the collapse is visible here long before SR says anything.
+                    stats["stop_prob"] += float(dist_.probs[..., self.policy.stop_action].mean())
                 stats["policy_loss"] += float(policy_loss.detach())
                 stats["value_loss"] += float(value_loss.detach())
                 stats["entropy"] += float(entropy.detach())

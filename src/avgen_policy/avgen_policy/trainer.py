@@ -5,7 +5,9 @@ validation on val_unheard), TensorBoard events under ``tb/``, ``last.pt`` (every
 ``checkpoint_every`` updates and at the end, atomically) and ``best.pt`` (best validation by
 :func:`val_score`: SPL, then SR, then the smaller distance to goal).
 ``--resume`` restores the model, optimiser, schedules, every RNG and the counters from
-``last.pt`` and continues; the environments start fresh episodes.
+``last.pt`` and continues; the environments start fresh episodes. Rows that a killed run logged
+after its last checkpoint are dropped from both CSVs, since the resumed run does those updates
+again (TensorBoard keeps its events). A resumed run keeps the CSV columns it was started with.
 
 ``--nproc N`` runs N processes of decentralised data-parallel PPO (DD-PPO): each process steps
 its own environments, gradients are averaged by DistributedDataParallel over
@@ -53,6 +55,8 @@ TRAIN_FIELDS = [
     "approx_kl",
     "clip_fraction",
     "lr",
+    "stop_prob",
+    "distance_to_goal",
 ]
 VAL_FIELDS = ["update", "decisions", "elapsed_s", "episodes", "spl", "sr", "sna", "distance_to_goal"]
 
@@ -150,14 +154,22 @@ class Trainer:
             aug.rng.bit_generator.state = data["augment_rng"]
         self.ppo.generator.set_state(data["ppo_generator"])
         self.agent.generator.set_state(data["agent_generator"])
+        if self.rank == 0:
+            for name in ("train.csv", "val.csv"):
+                drop_rows_after(self.out / name, self.ppo.update_count)
 
     def save(self, name: str = "last.pt") -> Path:
         return checkpoint.save(self.out / name, self._payload())
 
     # -- logging --------------------------------------------------------------------------------
     def _csv(self, name: str, fields: list[str], row: dict) -> None:
+        """Append a row; a resumed run keeps the columns its file was started with (a run begun
+        before a column was added goes on without it instead of misaligning the rows)."""
         path = self.out / name
         new = not path.exists()
+        if not new:
+            with path.open(newline="") as f:
+                fields = next(csv.reader(f), fields) or fields
         with path.open("a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
             if new:
@@ -248,10 +260,11 @@ class Trainer:
                 "spl": np.mean([r["spl"] for r in recent]) if recent else float("nan"),
                 "sr": np.mean([r["success"] for r in recent]) if recent else float("nan"),
                 "sna": np.mean([r["sna"] for r in recent]) if recent else float("nan"),
+                "distance_to_goal": np.mean([r["distance_to_goal"] for r in recent]) if recent else float("nan"),
                 **stats,
             }
             self._csv("train.csv", TRAIN_FIELDS, row)
-            for k in ("reward", "spl", "sr", "sna", "decisions_per_s", *stats):
+            for k in ("reward", "spl", "sr", "sna", "distance_to_goal", "decisions_per_s", *stats):
                 if k in row and np.isfinite(row[k]):
                     writer.add_scalar(f"train/{k}", row[k], self.decisions)
             bar.update(1)
@@ -288,6 +301,27 @@ class Trainer:
         if writer is not None:
             writer.close()
         return last_stats
+
+
+def drop_rows_after(path: Path, update: int) -> int:
+    """Remove the log rows of updates after ``update`` (a run killed between two checkpoints logged
+    updates that its resume does again: without this they would appear twice). Returns how many
+    rows went; the file is replaced atomically."""
+    if not path.exists():
+        return 0
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return 0
+    col = rows[0].index("update")
+    kept = [rows[0]] + [r for r in rows[1:] if r and int(r[col]) <= update]
+    dropped = len(rows) - len(kept)
+    if dropped:
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        with tmp.open("w", newline="") as f:
+            csv.writer(f).writerows(kept)
+        os.replace(tmp, path)
+    return dropped
 
 
 def validation_rows(trainer: Trainer, rank: int = 0, world: int = 1) -> list[dict]:

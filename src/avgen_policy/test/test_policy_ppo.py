@@ -8,7 +8,7 @@ import torch
 
 from avgen_policy.agent import Agent
 from avgen_policy.networks import STOP_INDEX, AVNav, AVWaN, ModelConfig
-from avgen_policy.ppo import PPOConfig, gae, ppo_losses
+from avgen_policy.ppo import PPO, PPOConfig, Rollout, gae, ppo_losses
 
 SMALL = ModelConfig(hidden=16, map_size=48, audio_channels=(4, 4, 4))
 
@@ -120,3 +120,33 @@ def test_av_nav_acts_over_four_low_level_actions():
 def test_config_rejects_indivisible_minibatches():
     with pytest.raises(ValueError, match="divisible"):
         PPOConfig(num_envs=5, minibatches=2)
+
+
+@pytest.mark.parametrize("stop_bias", [-1.5, -12.0])
+def test_update_reports_the_stop_probability_of_the_rollout(stop_bias):
+    """stop_prob is the mean softmax probability of STOP over the rollout's samples, as the
+    policy gives it before the update: tiny when STOP has died, whatever SR says."""
+    torch.manual_seed(2)
+    policy = AVWaN(ModelConfig(hidden=16, map_size=48, audio_channels=(4, 4, 4), stop_bias=stop_bias))
+    rng = np.random.default_rng(2)
+    T, E = 4, 2
+    rollout = Rollout(T, E, 16)
+    first = {k: v.numpy() for k, v in waypoint_obs(E, rng).items()}
+    navigable = rng.random((E, 81)) < 0.3
+    navigable[:, STOP_INDEX] = True
+    first["navigable"] = navigable
+    rollout.start(first, torch.zeros(1, E, 16), np.zeros(E, np.float32))
+    for _ in range(T):
+        step = {k: v.numpy() for k, v in waypoint_obs(E, rng).items()}
+        step["navigable"] = navigable
+        rollout.add(np.full(E, STOP_INDEX), np.zeros(E), np.zeros(E), np.ones(E), np.zeros(E), step)
+    obs = {k: torch.from_numpy(v[:T]) for k, v in rollout.obs.items()}
+    with torch.no_grad():
+        logits, _, _ = policy.forward_sequence(obs, rollout.state0, torch.from_numpy(rollout.masks[:T]))
+    expected = float(torch.softmax(logits, -1)[..., STOP_INDEX].mean())
+    stats = PPO(policy, PPOConfig(num_envs=E, num_steps=T, epochs=1, minibatches=1)).update(rollout)
+    assert stats["stop_prob"] == pytest.approx(expected, rel=1e-5)
+    if stop_bias == -12.0:
+        assert stats["stop_prob"] < 1e-5
+    else:
+        assert 1e-3 < stats["stop_prob"] < 0.1

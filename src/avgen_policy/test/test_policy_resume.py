@@ -1,0 +1,87 @@
+"""--resume continues a killed run: the counters, the schedule and the weights go on from last.pt,
+and train.csv / val.csv keep one row per update even when the run died between two checkpoints."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+
+from avgen_policy import checkpoint
+from avgen_policy.config import load_config
+from avgen_policy.trainer import Trainer, drop_rows_after
+
+
+def _cfg():
+    return load_config(
+        "av_wan",
+        "cpu",
+        {
+            "env": {"num_scenes": 2, "max_steps": 40},
+            "ppo": {"num_envs": 2, "num_steps": 4, "minibatches": 1, "updates": 10},
+            "model": {"hidden": 16},
+            "train": {"val_every": 3, "val_episodes": 2, "checkpoint_every": 2, "nproc": 1},
+        },
+    )
+
+
+def _rows(path: Path) -> list[dict]:
+    return list(csv.DictReader(path.read_text().splitlines()))
+
+
+def test_resume_after_a_kill_between_checkpoints_logs_each_update_once(tmp_path: Path) -> None:
+    cfg = _cfg()
+    run = tmp_path / "run"
+    Trainer(cfg, run, progress=False, max_updates=2).run()  # last.pt at update 2
+    shutil.copy(run / "last.pt", tmp_path / "at2.pt")
+    Trainer(cfg, run, resume=True, progress=False, max_updates=3).run()  # logs update 3 and validates
+    assert [r["update"] for r in _rows(run / "train.csv")] == ["1", "2", "3"]
+    assert [r["update"] for r in _rows(run / "val.csv")] == ["2", "3"]  # the end of each call validates
+    shutil.copy(tmp_path / "at2.pt", run / "last.pt")  # killed after update 3, before its checkpoint
+
+    trainer = Trainer(cfg, run, resume=True, progress=False, max_updates=4)
+    saved, _ = checkpoint.load(tmp_path / "at2.pt")
+    assert trainer.ppo.update_count == 2 and trainer.decisions == saved["decisions"] == 2 * 2 * 4
+    assert all(torch.equal(v, saved["model"][k]) for k, v in trainer.policy.state_dict().items())
+    assert [r["update"] for r in _rows(run / "train.csv")] == ["1", "2"]  # update 3 is done again
+    assert [r["update"] for r in _rows(run / "val.csv")] == ["2"]
+    trainer.run()
+
+    rows = _rows(run / "train.csv")
+    assert [r["update"] for r in rows] == ["1", "2", "3", "4"]
+    assert [int(r["decisions"]) for r in rows] == [8, 16, 24, 32]
+    # the learning rate goes on along the same linear decay over 10 updates
+    assert [float(r["lr"]) for r in rows] == pytest.approx([cfg.ppo.lr * (1 - u / 10) for u in range(4)])
+    assert [r["update"] for r in _rows(run / "val.csv")] == ["2", "3", "4"]
+    last, _ = checkpoint.load(run / "last.pt")
+    assert last["update"] == 4 and last["decisions"] == 32
+
+
+def test_a_resumed_run_keeps_the_columns_its_log_began_with(tmp_path: Path) -> None:
+    """A run started before a column was added (stop_prob, distance_to_goal) goes on with its old
+    header: the rows stay aligned with it instead of shifting."""
+    cfg = _cfg()
+    run = tmp_path / "run"
+    Trainer(cfg, run, progress=False, max_updates=2).run()
+    rows = _rows(run / "train.csv")
+    old = [k for k in rows[0] if k not in ("stop_prob", "distance_to_goal")]
+    with (run / "train.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=old, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    Trainer(cfg, run, resume=True, progress=False, max_updates=3).run()
+    new_rows = _rows(run / "train.csv")
+    assert list(new_rows[0]) == old and [r["update"] for r in new_rows] == ["1", "2", "3"]
+    assert float(new_rows[2]["lr"]) == pytest.approx(cfg.ppo.lr * (1 - 2 / 10))
+    assert 0.0 <= float(new_rows[2]["clip_fraction"]) <= 1.0
+
+
+def test_drop_rows_after(tmp_path: Path) -> None:
+    log = tmp_path / "train.csv"
+    log.write_text("update,reward\n1,-3.0\n2,-2.5\n3,-2.0\n")
+    assert drop_rows_after(log, 2) == 1
+    assert log.read_text().splitlines() == ["update,reward", "1,-3.0", "2,-2.5"]
+    assert drop_rows_after(log, 5) == 0 and drop_rows_after(tmp_path / "missing.csv", 1) == 0
