@@ -59,6 +59,7 @@ def training_sampler(config: AgentConfig, library: SceneLibrary, seed: int) -> E
         seed=seed,
         max_steps=config.env.max_steps,
         max_geodesic=config.env.max_geodesic,
+        min_geodesic=config.env.min_geodesic,
     )
 
 

@@ -30,6 +30,7 @@ class EnvSetup:
     onset_mode: Literal["steady", "soundspaces"] = "steady"
     max_steps: int = 500
     max_geodesic: float = 0.0  # training episodes no longer than this [m] (0: no cap); a cpu-budget curriculum
+    min_geodesic: float = 4.0  # training episodes longer than this [m]; 4.0 is the benchmark's rule
     success_reward: float = 10.0
     distance_reward_scale: float = 0.25  # AV-NAV 1.0
     slack_reward: float = -0.01
@@ -40,6 +41,14 @@ class EnvSetup:
     # Depth images cached per process (64 KB each, allocated as used): the 59 training scenes have about
     # 26,000 (node, heading) poses, so a run renders each once.
     depth_cache: int = 32768
+
+    def __post_init__(self) -> None:
+        if self.min_geodesic < 0:
+            raise ValueError(f"min_geodesic must be at least 0, got {self.min_geodesic}")
+        if 0 < self.max_geodesic <= self.min_geodesic:
+            raise ValueError(
+                f"max_geodesic ({self.max_geodesic}) must exceed min_geodesic ({self.min_geodesic}), or be 0 (no cap)"
+            )
 
 
 @dataclass(frozen=True)
