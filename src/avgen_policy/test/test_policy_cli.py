@@ -185,6 +185,7 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
         "- PPO: 8 envs x 32 steps per update and process, 2 process(es) (DD-PPO), 4 epochs x 4 minibatches, "
         "lr 0.0007 and clip 0.2" in md
     )
+    assert "entropy 0.02, GAE gamma 0.99 and lambda 0.5" in md
     # a 2-process checkpoint without "metrics_of" predates the gathering of every process's episodes
     assert (
         "- plateau test of the training reward (`learning_curves`): no training log "

@@ -142,7 +142,7 @@ def markdown(card: dict) -> str:
         f"{p.get('processes', 1)} process(es) (DD-PPO), "
         f"{cfg['ppo']['epochs']} epochs x {cfg['ppo']['minibatches']} minibatches, lr {cfg['ppo']['lr']:g} and "
         f"clip {cfg['ppo']['clip']:g} (linear decay over {cfg['ppo']['updates']} updates), entropy "
-        f"{cfg['ppo']['entropy_coef']:g}",
+        f"{cfg['ppo']['entropy_coef']:g}, GAE gamma {cfg['ppo']['gamma']:g} and lambda {cfg['ppo']['gae_lambda']:g}",
         "",
         "| split | episodes | SR % | SPL % | SNA % | distance to goal m |",
         "|---|---|---|---|---|---|",
