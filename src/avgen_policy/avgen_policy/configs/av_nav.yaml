@@ -12,7 +12,8 @@ presets:
     ppo: {num_envs: 10, num_steps: 150, updates: 40000}
     train: {val_every: 200, val_episodes: 500, checkpoint_every: 100}
   cpu:
-    # The 2-core development machine: at most 45 minutes; the wrong-STOP term as av_wan's cpu preset says.
+    # The 2-core development machine: at most 45 minutes; a wrong STOP costs 1.0 per metre left, what av_wan's
+    # cpu preset charged until its STOP was found to die with it (av_wan.yaml); not yet tried at 0.25 here.
     # 4 minibatches, lr 7e-4 and clip 0.2 (both decayed): with the paper's 1 minibatch, lr 2.5e-4 and clip
     # 0.1 the policy moved by an approx_kl of about 1e-4 per update and never clipped a sample in 255
     # updates; with these the approx_kl is 0.001-0.007 and 1-12 % of the samples are clipped (updates 1-8).
