@@ -1,5 +1,6 @@
-"""Where a waypoint agent's STOP stands: sampled on training episodes, does the policy reach the
-goal node, and how likely is STOP there and elsewhere?
+"""Where an agent's STOP stands: sampled on training episodes, does the policy reach the goal
+node, and how likely is STOP there and elsewhere? One decision is a waypoint for AV-WaN / AV-GeN
+and one low-level action for AV-NAV; both succeed only by a STOP on the goal node.
 
 A PPO agent whose STOP probability has fallen to ~2e-4 everywhere can never meet the success reward,
 however well it approaches the sound; SR alone cannot tell that apart from an agent that never gets
@@ -21,8 +22,6 @@ def stop_behaviour(
 ) -> dict:
     """Sample ``policy`` (as in training) for ``decisions`` decisions in each of ``num_envs`` envs on
     training episodes (sampler seed 1000 + ``seed``) and summarise its STOP behaviour."""
-    if config.agent == "av_nav":
-        raise ValueError("stop_behaviour needs a waypoint agent (av_wan or av_gen): AV-NAV has no waypoint STOP")
     if decisions < 1 or num_envs < 1:
         raise ValueError("decisions and num_envs must be at least 1")
     library = build_library(config)
