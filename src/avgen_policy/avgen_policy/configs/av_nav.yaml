@@ -12,8 +12,9 @@ presets:
     ppo: {num_envs: 10, num_steps: 150, updates: 40000}
     train: {val_every: 200, val_episodes: 500, checkpoint_every: 100}
   cpu:
-    # The 2-core development machine: at most 45 minutes; a wrong STOP costs 1.0 per metre left, what av_wan's
-    # cpu preset charged until its STOP was found to die with it (av_wan.yaml); not yet tried at 0.25 here.
+    # The 2-core development machine: at most 45 minutes. A wrong STOP costs 0.25 per metre left (av_wan's cpu
+    # preset, av_wan.yaml): at 1.0 per metre STOP died here as in AV-WaN, `stop_diagnostics --checkpoint av_nav
+    # --decisions 500` gave that model a STOP probability of 4e-5 (2026-12-15).
     # 4 minibatches, lr 7e-4 and clip 0.2 (both decayed): with the paper's 1 minibatch, lr 2.5e-4 and clip
     # 0.1 the policy moved by an approx_kl of about 1e-4 per update and never clipped a sample in 255
     # updates; with these the approx_kl is 0.001-0.007 and 1-12 % of the samples are clipped (updates 1-8).
@@ -24,7 +25,7 @@ presets:
     # and 300 updates (153,600 actions, 19 min) the training reward stopped rising after about 100 updates
     # with no success; 500 updates of 2 processes give it 3.3 times the actions within the 45 minutes (measured:
     # 42 minutes; the reward flat from update 201 at about -4.5, still no success).
-    env: {num_scenes: 59, map_crop: 200, map_pool: 1, max_geodesic: 12.0, wrong_stop_distance_scale: 1.0}
+    env: {num_scenes: 59, map_crop: 200, map_pool: 1, max_geodesic: 12.0, wrong_stop_distance_scale: 0.25}
     model: {hidden: 128, map_size: 200}
     ppo: {num_envs: 8, num_steps: 64, updates: 500, minibatches: 4, lr: 7.0e-4, clip: 0.2, entropy_coef: 0.02}
     train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, max_minutes: 45, nproc: 2}
