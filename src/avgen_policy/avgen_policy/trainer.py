@@ -7,7 +7,8 @@ validation on val_unheard), TensorBoard events under ``tb/``, ``last.pt`` (every
 ``--resume`` restores the model, optimiser, schedules, every RNG and the counters from
 ``last.pt`` and continues; the environments start fresh episodes. Rows that a killed run logged
 after its last checkpoint are dropped from both CSVs, since the resumed run does those updates
-again (TensorBoard keeps its events). A resumed run keeps the CSV columns it was started with.
+again; TensorBoard is told to purge its events after the checkpoint's step (``purge_step``) for
+the same reason. A resumed run keeps the CSV columns it was started with.
 
 ``--nproc N`` runs N processes of decentralised data-parallel PPO (DD-PPO): each process steps
 its own environments, gradients are averaged by DistributedDataParallel over
@@ -106,6 +107,7 @@ class Trainer:
         self.validate_at_end = True  # the benchmark times updates only
         self.episodes_done = 0
         self.recent: deque[dict] = deque(maxlen=50)
+        self._tb_purge_step: int | None = None
         if resume:
             self._resume()
         elif rank == 0 and (self.out / "last.pt").exists():
@@ -157,6 +159,8 @@ class Trainer:
         if self.rank == 0:
             for name in ("train.csv", "val.csv"):
                 drop_rows_after(self.out / name, self.ppo.update_count)
+        # TensorBoard's step is the decision count: what a killed run logged after last.pt is hidden
+        self._tb_purge_step = self.decisions + 1
 
     def save(self, name: str = "last.pt") -> Path:
         return checkpoint.save(self.out / name, self._payload())
@@ -196,7 +200,8 @@ class Trainer:
             self.out.mkdir(parents=True, exist_ok=True)
             from torch.utils.tensorboard import SummaryWriter
 
-            writer = SummaryWriter(str(self.out / "tb"))
+            writer = SummaryWriter(str(self.out / "tb"), purge_step=self._tb_purge_step)
+            self._tb_purge_step = None  # once: a second run() of this trainer continues its own events
         obs = self.env.reset()
         masks = np.zeros(E, dtype=np.float32)
         episode_reward = np.zeros(E)

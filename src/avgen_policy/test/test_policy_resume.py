@@ -1,5 +1,6 @@
 """--resume continues a killed run: the counters, the schedule and the weights go on from last.pt,
-and train.csv / val.csv keep one row per update even when the run died between two checkpoints."""
+and train.csv / val.csv (and TensorBoard) keep one row per update even when the run died between
+two checkpoints."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from avgen_policy import checkpoint
 from avgen_policy.config import load_config
@@ -58,6 +60,14 @@ def test_resume_after_a_kill_between_checkpoints_logs_each_update_once(tmp_path:
     assert [r["update"] for r in _rows(run / "val.csv")] == ["2", "3", "4"]
     last, _ = checkpoint.load(run / "last.pt")
     assert last["update"] == 4 and last["decisions"] == 32
+    # TensorBoard (as it reads the event files) shows each update once too: update 3's first
+    # try is purged by the resume's restart marker, the second one stays
+    events = EventAccumulator(str(run / "tb"))
+    events.Reload()
+    scalars = events.Scalars("train/reward")
+    assert [e.step for e in scalars] == [8, 16, 24, 32]
+    assert scalars[2].value == pytest.approx(float(rows[2]["reward"]))
+    assert [e.step for e in events.Scalars("val/success")] == [16, 24, 32]
 
 
 def test_a_resumed_run_keeps_the_columns_its_log_began_with(tmp_path: Path) -> None:
