@@ -12,9 +12,12 @@ presets:
     ppo: {num_envs: 10, num_steps: 150, updates: 40000}
     train: {val_every: 200, val_episodes: 500, checkpoint_every: 100}
   cpu:
-    # The 2-core development machine: at most 45 minutes. A wrong STOP costs 0.25 per metre left (av_wan's cpu
-    # preset, av_wan.yaml): at 1.0 per metre STOP died here as in AV-WaN, `stop_diagnostics --checkpoint av_nav
-    # --decisions 500` gave that model a STOP probability of 4e-5 (2026-12-15).
+    # The 2-core development machine: at most 45 minutes. A wrong STOP costs 0.25 per metre left, as in av_wan's
+    # cpu preset (av_wan.yaml). It does not save AV-NAV's STOP: at 1.0 per metre `stop_diagnostics --checkpoint
+    # <that model> --decisions 500` gave a STOP probability of 4e-5; at 0.25 (seed 0, 500 updates, 44.3 min,
+    # 2026-12-15) train.csv's stop_prob was below 5e-4 from update 32 and about 1e-4 over the last 50 updates,
+    # with one training success (around update 111) and SR 0 in every validation. 0.25 is kept for one reward
+    # across the agents; neither value lets AV-NAV learn to stop in this budget.
     # 4 minibatches, lr 7e-4 and clip 0.2 (both decayed): with the paper's 1 minibatch, lr 2.5e-4 and clip
     # 0.1 the policy moved by an approx_kl of about 1e-4 per update and never clipped a sample in 255
     # updates; with these the approx_kl is 0.001-0.007 and 1-12 % of the samples are clipped (updates 1-8).
