@@ -27,7 +27,8 @@ presets:
     # One run takes both cores (train.nproc 2: DD-PPO, 2 x 8 envs, 1024 actions per update). With one process
     # and 300 updates (153,600 actions, 19 min) the training reward stopped rising after about 100 updates
     # with no success; 500 updates of 2 processes give it 3.3 times the actions within the 45 minutes (measured:
-    # 42 minutes; the reward flat from update 201 at about -4.5, still no success).
+    # 42 minutes at 1.0 per metre, the reward flat from update 201 at about -4.5; 44.3 minutes at 0.25, flat
+    # from update 101 between -4.9 and -3.0; no success to speak of in either).
     env: {num_scenes: 59, map_crop: 200, map_pool: 1, max_geodesic: 12.0, wrong_stop_distance_scale: 0.25}
     model: {hidden: 128, map_size: 200}
     ppo: {num_envs: 8, num_steps: 64, updates: 500, minibatches: 4, lr: 7.0e-4, clip: 0.2, entropy_coef: 0.02}
