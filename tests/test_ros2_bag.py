@@ -117,8 +117,10 @@ def live(tmp_path_factory) -> LiveRun:
     run = LiveRun(tmp / "bag")
     occ = NodeProcess("avgen_perception", "occupancy_node", log_dir=tmp)
     aco = NodeProcess("avgen_perception", "acoustic_node", log_dir=tmp)
+    # A sample that DDS drops (best effort, a reader matched late, a full queue on a loaded machine) is
+    # published again after republish_after, as in the stack; the nodes and replay skip the repeats.
     sim = NodeProcess(
-        "avgen_sim", "sim_node", "-p", "republish_after:=1000.0", "-p", f"sim.max_steps:={len(ACTIONS)}", log_dir=tmp
+        "avgen_sim", "sim_node", "-p", "republish_after:=3.0", "-p", f"sim.max_steps:={len(ACTIONS)}", log_dir=tmp
     )
     probe = Probe("bag_probe")
     recorder = None
@@ -221,7 +223,12 @@ def test_rosbags_reads_back_every_message_the_probe_received(live: LiveRun) -> N
         assert raw.get(topic) == live.received[topic], f"{topic}: bag and live bytes differ"
         for data, msg in zip(live.received[topic], decoded[topic], strict=True):
             same(deserialize_message(data, cls), msg, topic)
-    assert len(live.received["/avgen/audio"]) == len(ACTIONS) + 1
+    # One audio block per step; a step the simulator published again is byte-identical to the first.
+    blocks = {}
+    for data in live.received["/avgen/audio"]:
+        blocks.setdefault(stamp_of("/avgen/audio", deserialize_message(data, BinauralAudio)), set()).add(data)
+    assert sorted(blocks) == [float(k) for k in range(len(ACTIONS) + 1)]
+    assert all(len(copies) == 1 for copies in blocks.values())
 
 
 def test_metadata_is_rosbag2_version_9_with_offered_qos_and_type_hashes(live: LiveRun) -> None:
