@@ -35,3 +35,9 @@ def test_benchmark_prints_the_decisions_of_every_process(nproc: int) -> None:
     row = out["av_wan"]
     assert row["nproc"] == nproc and row["timed_updates"] == 1 and row["envs"] == 8
     assert row["decisions_per_second"] > 0
+    # process 0's time per decision, split into stages that add up to it (rounding aside)
+    parts = row["breakdown_ms_per_decision"]
+    assert {"acoustic_intensity", "depth", "occupancy", "planner", "ppo_update", "policy_act", "other"} <= set(parts)
+    assert sum(parts.values()) == pytest.approx(row["process_ms_per_decision"], abs=0.02)
+    assert 1.0 <= row["low_level_steps_per_decision"] <= 10.0
+    assert row["weights"] == "random (a fresh network)"

@@ -199,6 +199,10 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     [
         (["--nproc", "0"], "--nproc and --updates must be at least 1"),
         (["--configs", "av_wam"], "unknown config 'av_wam'"),
+        (["--configs", "av_wan", "--weights", "/nowhere/run.pt"], "/nowhere/run.pt: checkpoint not found"),
+        (["--configs", "av_wan", "--weights", "av_nav"], "a av_nav checkpoint, but a av_wan one is needed"),
+        # an ablation without AFSO's projection head cannot start from the shipped AV-GeN's weights
+        (["--configs", "av_gen_no_ph", "--weights", "shipped"], "do not fit the av_gen_no_ph network"),
     ],
 )
 def test_benchmark_rejects_bad_arguments(args: list[str], needle: str) -> None:

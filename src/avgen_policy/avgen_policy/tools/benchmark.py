@@ -8,6 +8,16 @@ data-parallel processes as ``train --nproc N`` runs them (DD-PPO over torch.dist
 gradient all-reduce per minibatch) and reports the decisions of all of them per second of wall
 time. The default is the presets' own ``train.nproc`` (2 for the cpu presets: what one training
 run on this 2-core machine gets); ``--nproc 1`` gives the figure of one process on one core.
+
+Where the time goes: ``process_ms_per_decision`` is process 0's wall time per decision of its own,
+and ``breakdown_ms_per_decision`` splits it into stages (exclusive times, biggest first, plus
+``other``; see :mod:`avgen_policy.stages`): ``acoustic_intensity`` (the BRIR, audio and intensity
+of every low-level step's pose, for the acoustic map), ``depth`` (renders and the depth cache),
+``occupancy``, ``planner``, ``spectrogram``, ``afso_alternative``, ``policy_act``, ``ppo_update``
+(with DD-PPO: including the wait for the other processes' gradients) and the rest.
+``low_level_steps_per_decision`` is what one waypoint costs the simulator. ``--weights shipped``
+starts from the shipped model's weights: a trained agent stops sooner than a random one, so its
+episodes are shorter and it meets more new poses.
 """
 
 from __future__ import annotations
@@ -19,19 +29,50 @@ import tempfile
 import time
 from pathlib import Path
 
+from avgen_policy import checkpoint
 from avgen_policy.config import load_config
+from avgen_policy.stages import LOW_LEVEL_STAGES, WAYPOINT_STAGES, StageClock
 from avgen_policy.trainer import Trainer
+from avgen_policy.waypoint_env import WaypointEnv
 from avgen_sim.cli import tool
 from avgen_sim.config import ConfigError
 from avgen_sim.episodes import scene_ids
 
 
-def _measure(name: str, preset: str, warmup: int, updates: int, rank: int = 0, world: int = 1) -> dict:
+def start_weights(policy, cfg, spec: str) -> str:
+    """Load the weights of checkpoint ``spec`` (``shipped``: the shipped model of the config's agent)
+    into ``policy``; returns the checkpoint's path. The benchmark then times the episodes of a
+    trained agent (shorter ones, more resets and new poses) instead of a random one's."""
+    path = checkpoint.resolve_model(cfg.agent if spec == "shipped" else spec)
+    data, _ = checkpoint.load(path, expect_agent=cfg.agent)
+    try:
+        missing, unexpected = policy.load_state_dict(data["model"], strict=False)
+    except RuntimeError as exc:  # a tensor of another shape
+        missing, unexpected = [str(exc).strip().splitlines()[-1].strip()[:200]], []
+    if missing or unexpected:
+        raise checkpoint.CheckpointError(
+            f"{path}: its weights do not fit the {cfg.name} network of this preset "
+            f"(missing or wrong: {missing[:3]}, unexpected: {unexpected[:3]})"
+        )
+    return str(path)
+
+
+def _measure(
+    name: str,
+    preset: str,
+    warmup: int,
+    updates: int,
+    rank: int = 0,
+    world: int = 1,
+    breakdown: bool = True,
+    weights: str | None = None,
+) -> dict:
     import torch.distributed as dist
 
     cfg = load_config(name, preset, {"train": {"val_every": 10**9, "checkpoint_every": 10**9}})
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, tmp, progress=False, max_updates=warmup, rank=rank, world=world)
+        source = start_weights(trainer.policy, cfg, weights) if weights else None
         trainer.validate_at_end = False  # rollouts and PPO updates only, no validation episodes
         t_scenes = time.monotonic()
         for sid in scene_ids(cfg.env.scene_split)[: cfg.env.num_scenes]:
@@ -40,28 +81,51 @@ def _measure(name: str, preset: str, warmup: int, updates: int, rank: int = 0, w
         trainer.run()
         if world > 1:
             dist.barrier()
+        clock = StageClock()
+        if breakdown:
+            clock.instrument(trainer, WAYPOINT_STAGES if isinstance(trainer.env, WaypointEnv) else LOW_LEVEL_STAGES)
         d0, t0 = trainer.decisions, time.monotonic()
         trainer.max_updates = warmup + updates
         trainer.run()
+        own = time.monotonic() - t0  # this process's rollouts and updates, before waiting for the others
         if world > 1:
             dist.barrier()
         rate = (trainer.decisions - d0) / (time.monotonic() - t0)  # decisions counts every process
-    return {
+        clock.restore()
+    out = {
         "decisions_per_second": round(rate, 1),
         "nproc": world,
         "envs": cfg.ppo.num_envs,
         "steps": cfg.ppo.num_steps,
         "timed_updates": updates,
         "scene_generation_s": round(t_scenes, 1),
+        "weights": source or "random (a fresh network)",
     }
+    if breakdown:
+        mine = (trainer.decisions - d0) // world  # this process's own decisions
+        out["process_ms_per_decision"] = round(1000 * own / mine, 3)
+        out["low_level_steps_per_decision"] = round(clock.low_steps / mine, 2)
+        out["breakdown_ms_per_decision"] = clock.breakdown(own, mine)
+    return out
 
 
-def _worker(rank: int, world: int, port: int, names: list[str], preset: str, warmup: int, updates: int, out: str):
+def _worker(
+    rank: int,
+    world: int,
+    port: int,
+    names: list[str],
+    preset: str,
+    warmup: int,
+    updates: int,
+    out: str,
+    breakdown: bool,
+    weights: str | None,
+):
     import torch.distributed as dist
 
     dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
     try:
-        result = {name: _measure(name, preset, warmup, updates, rank, world) for name in names}
+        result = {name: _measure(name, preset, warmup, updates, rank, world, breakdown, weights) for name in names}
     finally:
         dist.destroy_process_group()
     if rank == 0:
@@ -71,12 +135,29 @@ def _worker(rank: int, world: int, port: int, names: list[str], preset: str, war
 @tool
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ros2 run avgen_policy benchmark", description=__doc__)
-    p.add_argument("--configs", nargs="+", default=["av_nav", "av_wan", "av_gen"])
-    p.add_argument("--preset", default="cpu")
+    p.add_argument(
+        "--configs",
+        nargs="+",
+        default=["av_nav", "av_wan", "av_gen"],
+        help="configs to time: names (train --list) or YAML files (default: av_nav av_wan av_gen)",
+    )
+    p.add_argument("--preset", default="cpu", help="preset of every config (default cpu)")
     p.add_argument("--warmup", type=int, default=3, help="updates before timing (default 3)")
     p.add_argument("--updates", type=int, default=5, help="timed updates (default 5)")
     p.add_argument(
         "--nproc", type=int, help="data-parallel processes, as train --nproc (default: the presets' train.nproc)"
+    )
+    p.add_argument(
+        "--no-breakdown",
+        dest="breakdown",
+        action="store_false",
+        help="leave out the per-stage times (their wrappers cost about 0.1 %% of the time)",
+    )
+    p.add_argument(
+        "--weights",
+        metavar="CKPT",
+        help="start from these weights instead of a fresh network: a checkpoint file, or 'shipped' for "
+        "the shipped model of each config's agent (times a trained agent's shorter episodes)",
     )
     args = p.parse_args(argv)
     if (args.nproc is not None and args.nproc < 1) or args.updates < 1 or args.warmup < 0:
@@ -88,10 +169,18 @@ def main(argv: list[str] | None = None) -> int:
             used = ", ".join(f"{n} {k}" for n, k in nprocs.items())
             raise ConfigError(f"the configs run different numbers of processes ({used}); choose one with --nproc")
         args.nproc = next(iter(nprocs.values()))
+    if args.weights:  # a wrong or unfitting checkpoint fails here too
+        from avgen_policy.builders import build_policy
+
+        for name in args.configs:
+            cfg = load_config(name, args.preset)
+            start_weights(build_policy(cfg), cfg, args.weights)
     out: dict = {"preset": args.preset, "cpus": os.cpu_count()}
     if args.nproc == 1:
         for name in args.configs:
-            out[name] = _measure(name, args.preset, args.warmup, args.updates)
+            out[name] = _measure(
+                name, args.preset, args.warmup, args.updates, breakdown=args.breakdown, weights=args.weights
+            )
     else:
         import torch.multiprocessing as mp
 
@@ -102,7 +191,17 @@ def main(argv: list[str] | None = None) -> int:
             result = Path(tmp) / "result.json"
             mp.spawn(
                 _worker,
-                args=(args.nproc, _free_port(), args.configs, args.preset, args.warmup, args.updates, str(result)),
+                args=(
+                    args.nproc,
+                    _free_port(),
+                    args.configs,
+                    args.preset,
+                    args.warmup,
+                    args.updates,
+                    str(result),
+                    args.breakdown,
+                    args.weights,
+                ),
                 nprocs=args.nproc,
                 join=True,
             )
