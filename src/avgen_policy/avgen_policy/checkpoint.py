@@ -130,7 +130,7 @@ def load(spec: str | Path, expect_agent: str | None = None) -> tuple[dict, Agent
     except (ConfigError, KeyError) as exc:
         raise CheckpointError(f"{path}: its config is invalid ({exc})") from None
     if expect_agent is not None and config.agent != expect_agent:
-        raise CheckpointError(f"{path}: a {config.agent} checkpoint, but a {expect_agent} one is needed")
+        raise CheckpointError(f"{path}: an {config.agent} checkpoint, but an {expect_agent} one is needed")
     return data, config
 
 
@@ -145,7 +145,7 @@ def load_policy(spec: str | Path, expect_agent: str | None = None):
     missing, unexpected = policy.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise CheckpointError(
-            f"{resolve_model(str(spec))}: weights do not match a {config.agent} of this config "
+            f"{resolve_model(str(spec))}: weights do not match an {config.agent} of this config "
             f"(missing {missing[:3]}, unexpected {unexpected[:3]})"
         )
     policy.eval()

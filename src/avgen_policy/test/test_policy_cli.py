@@ -62,7 +62,7 @@ def test_train_rejects_a_yaml_with_an_unknown_key(tmp_path: Path) -> None:
 
 def test_train_resume_refuses_a_run_of_another_agent(av_wan_run: Path) -> None:
     r = run("train", "--config", "av_gen", "--resume", "--out", str(av_wan_run))
-    assert_clear_failure(r, "a av_wan checkpoint, but a av_gen one is needed")
+    assert_clear_failure(r, "an av_wan checkpoint, but an av_gen one is needed")
 
 
 def test_train_resume_refuses_another_process_count(av_wan_run: Path) -> None:
@@ -200,7 +200,7 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
         (["--nproc", "0"], "--nproc and --updates must be at least 1"),
         (["--configs", "av_wam"], "unknown config 'av_wam'"),
         (["--configs", "av_wan", "--weights", "/nowhere/run.pt"], "/nowhere/run.pt: checkpoint not found"),
-        (["--configs", "av_wan", "--weights", "av_nav"], "a av_nav checkpoint, but a av_wan one is needed"),
+        (["--configs", "av_wan", "--weights", "av_nav"], "an av_nav checkpoint, but an av_wan one is needed"),
         # an ablation without AFSO's projection head cannot start from the shipped AV-GeN's weights
         (["--configs", "av_gen_no_ph", "--weights", "shipped"], "do not fit the av_gen_no_ph network"),
     ],

@@ -99,7 +99,7 @@ def test_checkpoint_round_trip_and_bad_checkpoints(tmp_path):
     assert loaded_cfg == cfg
     for a, b in zip(policy.state_dict().values(), loaded.state_dict().values(), strict=True):
         assert torch.equal(a, b)
-    with pytest.raises(checkpoint.CheckpointError, match="a av_wan checkpoint, but a av_gen one is needed"):
+    with pytest.raises(checkpoint.CheckpointError, match="an av_wan checkpoint, but an av_gen one is needed"):
         checkpoint.load(path, expect_agent="av_gen")
     with pytest.raises(checkpoint.CheckpointError, match="checkpoint not found"):
         checkpoint.load(tmp_path / "none.pt")
