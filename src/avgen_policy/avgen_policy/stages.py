@@ -17,17 +17,20 @@ from collections.abc import Callable
 from typing import Any
 
 # (path from the trainer, method, stage); ``[*]`` means every element of a list
-WAYPOINT_STAGES: tuple[tuple[str, str, str], ...] = (
+_COMMON: tuple[tuple[str, str, str], ...] = (
     ("agent", "act", "policy_act"),
     ("ppo", "update", "ppo_update"),
-    ("env", "step", "waypoint_env"),
-    ("env", "observe", "observation_maps"),
     ("env.core", "step", "simulator"),
     ("env.core", "reset_env", "episode_reset"),
     ("env.core", "depth", "depth"),
-    ("env.audio", "heard_intensity", "acoustic_intensity"),
     ("env.audio", "render_features", "spectrogram"),
     ("env.audio", "alternative_spectrogram", "afso_alternative"),
+)
+WAYPOINT_STAGES: tuple[tuple[str, str, str], ...] = (
+    *_COMMON,
+    ("env", "step", "waypoint_env"),
+    ("env", "observe", "observation_maps"),
+    ("env.audio", "heard_intensity", "acoustic_intensity"),
     ("env.maps[*]", "update", "occupancy"),
     ("env.maps[*]", "reset", "occupancy"),
     ("env.acoustic[*]", "write", "acoustic_map"),
@@ -35,16 +38,7 @@ WAYPOINT_STAGES: tuple[tuple[str, str, str], ...] = (
     ("env.planners[*]", "set_waypoint", "planner"),
     ("env.planners[*]", "navigable_lattice", "planner"),
 )
-LOW_LEVEL_STAGES: tuple[tuple[str, str, str], ...] = (
-    ("agent", "act", "policy_act"),
-    ("ppo", "update", "ppo_update"),
-    ("env", "step", "low_level_env"),
-    ("env.core", "step", "simulator"),
-    ("env.core", "reset_env", "episode_reset"),
-    ("env.core", "depth", "depth"),
-    ("env.audio", "render_features", "spectrogram"),
-    ("env.audio", "alternative_spectrogram", "afso_alternative"),
-)
+LOW_LEVEL_STAGES: tuple[tuple[str, str, str], ...] = (*_COMMON, ("env", "step", "low_level_env"))
 
 
 def _targets(root: Any, path: str) -> list[Any]:
