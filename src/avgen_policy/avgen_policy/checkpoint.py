@@ -141,15 +141,23 @@ def load_policy(spec: str | Path, expect_agent: str | None = None):
 
     data, config = load(spec, expect_agent)
     policy = build_policy(config)
-    state = {k: v.float() for k, v in data["model"].items()}
-    missing, unexpected = policy.load_state_dict(state, strict=False)
-    if missing or unexpected:
-        raise CheckpointError(
-            f"{resolve_model(str(spec))}: weights do not match an {config.agent} of this config "
-            f"(missing {missing[:3]}, unexpected {unexpected[:3]})"
-        )
+    load_weights(policy, data, resolve_model(str(spec)), f"an {config.agent} of this config")
     policy.eval()
     return policy, config, data
+
+
+def load_weights(policy, data: dict, path: str | Path, what: str) -> None:
+    """Copy checkpoint ``data``'s weights into ``policy``; a clear error naming ``what`` the
+    policy is when they do not fit it (a missing, unexpected or differently shaped tensor)."""
+    state = {k: v.float() for k, v in data["model"].items()}
+    try:
+        missing, unexpected = policy.load_state_dict(state, strict=False)
+    except RuntimeError as exc:  # a tensor of another shape
+        missing, unexpected = [str(exc).strip().splitlines()[-1].strip()[:200]], []
+    if missing or unexpected:
+        raise CheckpointError(
+            f"{path}: weights do not fit {what} (missing or wrong {missing[:3]}, unexpected {unexpected[:3]})"
+        )
 
 
 def model_payload(policy: torch.nn.Module, config: AgentConfig) -> dict:

@@ -113,3 +113,21 @@ def test_checkpoint_round_trip_and_bad_checkpoints(tmp_path):
         checkpoint.load(other)
     with pytest.raises(checkpoint.CheckpointError, match="unknown model 'av_zzz'"):
         checkpoint.load("av_zzz")
+
+
+def test_weights_of_another_shape_or_network_are_a_clear_error(tmp_path):
+    cfg = load_config("av_wan", "cpu")
+    small = load_config("av_wan", "cpu", {"model": {"hidden": 16}})
+    data, _ = checkpoint.load(checkpoint.save(tmp_path / "s.pt", checkpoint.model_payload(build_policy(small), small)))
+    policy = build_policy(cfg)
+    before = {k: v.clone() for k, v in policy.state_dict().items()}
+    with pytest.raises(
+        checkpoint.CheckpointError, match=r"s\.pt: weights do not fit the av_wan net \(missing or wrong"
+    ):
+        checkpoint.load_weights(policy, data, tmp_path / "s.pt", "the av_wan net")
+    gen = load_config("av_gen", "cpu")
+    gen_data, _ = checkpoint.load(checkpoint.save(tmp_path / "g.pt", checkpoint.model_payload(build_policy(gen), gen)))
+    with pytest.raises(checkpoint.CheckpointError, match=r"unexpected \['head\."):  # AFSO's projection head
+        checkpoint.load_weights(build_policy(cfg), gen_data, tmp_path / "g.pt", "an av_wan")
+    checkpoint.load_weights(policy, {"model": before}, tmp_path / "same.pt", "the av_wan net")  # fits: no error
+    assert all(torch.equal(v, before[k]) for k, v in policy.state_dict().items())

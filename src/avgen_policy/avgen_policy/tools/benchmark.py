@@ -45,15 +45,7 @@ def start_weights(policy, cfg, spec: str) -> str:
     trained agent (shorter ones, more resets and new poses) instead of a random one's."""
     path = checkpoint.resolve_model(cfg.agent if spec == "shipped" else spec)
     data, _ = checkpoint.load(path, expect_agent=cfg.agent)
-    try:
-        missing, unexpected = policy.load_state_dict(data["model"], strict=False)
-    except RuntimeError as exc:  # a tensor of another shape
-        missing, unexpected = [str(exc).strip().splitlines()[-1].strip()[:200]], []
-    if missing or unexpected:
-        raise checkpoint.CheckpointError(
-            f"{path}: its weights do not fit the {cfg.name} network of this preset "
-            f"(missing or wrong: {missing[:3]}, unexpected: {unexpected[:3]})"
-        )
+    checkpoint.load_weights(policy, data, path, f"the {cfg.name} network of this preset")
     return str(path)
 
 
