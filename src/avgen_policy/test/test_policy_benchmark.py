@@ -41,3 +41,32 @@ def test_benchmark_prints_the_decisions_of_every_process(nproc: int) -> None:
     assert sum(parts.values()) == pytest.approx(row["process_ms_per_decision"], abs=0.02)
     assert 1.0 <= row["low_level_steps_per_decision"] <= 10.0
     assert row["weights"] == "random (a fresh network)"
+
+
+@pytest.mark.slow
+def test_benchmark_without_breakdown_from_the_shipped_weights() -> None:
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "avgen_policy.tools.benchmark",
+            "--configs",
+            "av_gen",
+            "--warmup",
+            "0",
+            "--updates",
+            "1",
+            "--nproc",
+            "1",
+            "--no-breakdown",
+            "--weights",
+            "shipped",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, r.stderr
+    row = json.loads(r.stdout)["av_gen"]
+    assert row["decisions_per_second"] > 0 and row["weights"].endswith("models/av_gen.pt")
+    assert not {"breakdown_ms_per_decision", "process_ms_per_decision", "low_level_steps_per_decision"} & set(row)
