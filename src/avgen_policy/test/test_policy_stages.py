@@ -132,6 +132,8 @@ def test_an_instrumented_run_trains_the_same_and_covers_every_stage(name: str, t
     assert out["other"] == pytest.approx(250.0 / decisions, abs=1e-3)
     assert sum(out.values()) == pytest.approx(1000 * wall / decisions, abs=0.01)
     assert list(out)[:-1] == sorted(list(out)[:-1], key=lambda k: -out[k])
+    wrapped = list(clock._wrapped)
+    assert (trainer.env, "step") in wrapped and (trainer.env.core, "depth") in wrapped and len(wrapped) >= 8
     clock.restore()
-    assert not any(callable(v) and hasattr(v, "__wrapped__") for v in vars(trainer.env).values())
+    assert not any(method in vars(obj) for obj, method in wrapped)  # every object has its class's methods again
     assert np.isfinite(float(timed[-1]["reward"]))
