@@ -139,8 +139,10 @@ def live(tmp_path_factory) -> LiveRun:
 
             return on
 
-        for topic, (cls, _) in TOPICS.items():
-            n.create_subscription(cls, topic, keep(topic, cls), PROBE_QOS.get(topic, DEEP_BEST_EFFORT), raw=True)
+        subs = {
+            topic: n.create_subscription(cls, topic, keep(topic, cls), PROBE_QOS.get(topic, DEEP_BEST_EFFORT), raw=True)
+            for topic, (cls, _) in TOPICS.items()
+        }
         action_pub = n.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
         client = n.create_client(ResetEpisode, "/avgen/reset_episode")
         assert probe.spin_until(client.service_is_ready, 90.0), sim.log()
@@ -154,6 +156,8 @@ def live(tmp_path_factory) -> LiveRun:
                 30.0,
             ), topic
         probe.wait_for_subscribers(action_pub)
+        for topic, sub in subs.items():  # the probe's own readers are matched too, so step 0 reaches it
+            assert probe.spin_until(lambda s=sub: s.get_publisher_count() > 0, 30.0), topic
         run.hashes = {t: str(n.get_publishers_info_by_topic(t)[0].topic_type_hash) for t in TOPICS}
 
         future = client.call_async(ResetEpisode.Request(mode=0, split="test_unheard", index=0))
