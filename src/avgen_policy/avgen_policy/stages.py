@@ -41,6 +41,13 @@ WAYPOINT_STAGES: tuple[tuple[str, str, str], ...] = (
 LOW_LEVEL_STAGES: tuple[tuple[str, str, str], ...] = (*_COMMON, ("env", "step", "low_level_env"))
 
 
+def stages_for(env: Any) -> tuple[tuple[str, str, str], ...]:
+    """The stage table of a training env: waypoints (AV-WaN, AV-GeN) or low-level actions (AV-NAV)."""
+    from avgen_policy.waypoint_env import WaypointEnv
+
+    return WAYPOINT_STAGES if isinstance(env, WaypointEnv) else LOW_LEVEL_STAGES
+
+
 def _targets(root: Any, path: str) -> list[Any]:
     objs = [root]
     for part in path.split("."):
@@ -107,11 +114,6 @@ class StageClock:
             vars(obj).pop(method, None)
         self._wrapped.clear()
 
-    def clear(self) -> None:
-        self.seconds.clear()
-        self.calls.clear()
-        self.low_steps = 0
-
     def breakdown(self, wall: float, decisions: int) -> dict[str, float]:
         """Milliseconds per decision of every stage, biggest first, and ``other`` (``wall`` minus
         the stages: what none covers)."""
@@ -121,4 +123,4 @@ class StageClock:
         return out
 
 
-__all__ = ["LOW_LEVEL_STAGES", "WAYPOINT_STAGES", "StageClock"]
+__all__ = ["LOW_LEVEL_STAGES", "WAYPOINT_STAGES", "StageClock", "stages_for"]

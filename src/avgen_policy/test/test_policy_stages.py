@@ -11,7 +11,7 @@ import pytest
 
 from avgen_policy import stages
 from avgen_policy.config import load_config
-from avgen_policy.stages import LOW_LEVEL_STAGES, WAYPOINT_STAGES, StageClock
+from avgen_policy.stages import LOW_LEVEL_STAGES, WAYPOINT_STAGES, StageClock, stages_for
 from avgen_policy.trainer import Trainer
 
 
@@ -97,8 +97,7 @@ def _train(name: str, out: Path, clock: StageClock | None) -> tuple[list[dict], 
     trainer = Trainer(_cfg(name), out, progress=False)
     trainer.validate_at_end = False
     if clock is not None:
-        table = WAYPOINT_STAGES if name != "av_nav" else LOW_LEVEL_STAGES
-        clock.instrument(trainer, table)
+        clock.instrument(trainer, stages_for(trainer.env))
     trainer.run()
     return list(csv.DictReader((out / "train.csv").read_text().splitlines())), trainer
 
@@ -112,6 +111,7 @@ def test_an_instrumented_run_trains_the_same_and_covers_every_stage(name: str, t
     assert [{k: r[k] for k in keep} for r in timed] == [{k: r[k] for k in keep} for r in plain]
 
     table = WAYPOINT_STAGES if name != "av_nav" else LOW_LEVEL_STAGES
+    assert stages_for(trainer.env) is table
     expected = {stage for _, _, stage in table} - {"episode_reset"}  # no episode need end in 8 decisions
     if not trainer.env.alternatives:  # AV-NAV: no AFSO, no alternative spectrograms
         expected.discard("afso_alternative")

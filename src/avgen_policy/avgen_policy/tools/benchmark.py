@@ -31,9 +31,8 @@ from pathlib import Path
 
 from avgen_policy import checkpoint
 from avgen_policy.config import load_config
-from avgen_policy.stages import LOW_LEVEL_STAGES, WAYPOINT_STAGES, StageClock
+from avgen_policy.stages import StageClock, stages_for
 from avgen_policy.trainer import Trainer
-from avgen_policy.waypoint_env import WaypointEnv
 from avgen_sim.cli import tool
 from avgen_sim.config import ConfigError
 from avgen_sim.episodes import scene_ids
@@ -75,7 +74,7 @@ def _measure(
             dist.barrier()
         clock = StageClock()
         if breakdown:
-            clock.instrument(trainer, WAYPOINT_STAGES if isinstance(trainer.env, WaypointEnv) else LOW_LEVEL_STAGES)
+            clock.instrument(trainer, stages_for(trainer.env))
         d0, t0 = trainer.decisions, time.monotonic()
         trainer.max_updates = warmup + updates
         trainer.run()
