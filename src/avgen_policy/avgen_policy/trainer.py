@@ -87,6 +87,7 @@ class Trainer:
         self.rank, self.world = rank, world
         self.seed = config.train.seed if seed is None else seed
         self.progress = progress and rank == 0
+        self.progress_label = f"train {config.name}"  # the bar's description (the benchmark names its phases)
         self.max_updates = max_updates
         torch.set_num_threads(config.train.threads)
         worker_seed = self.seed + 1000 * rank
@@ -209,7 +210,7 @@ class Trainer:
         bar = tqdm(
             total=total,
             initial=self.ppo.update_count,
-            desc=f"train {cfg.name}",
+            desc=self.progress_label,
             disable=not self.progress,
             unit="upd",
             dynamic_ncols=True,

@@ -41,6 +41,8 @@ def test_benchmark_prints_the_decisions_of_every_process(nproc: int) -> None:
     assert sum(parts.values()) == pytest.approx(row["process_ms_per_decision"], abs=0.02)
     assert 1.0 <= row["low_level_steps_per_decision"] <= 10.0
     assert row["weights"] == "random (a fresh network)"
+    # process 0's progress bars, one per phase, on stderr (the JSON alone is on stdout)
+    assert "benchmark av_wan: warm-up" in r.stderr and "benchmark av_wan: timed" in r.stderr
 
 
 @pytest.mark.slow
@@ -70,3 +72,4 @@ def test_benchmark_without_breakdown_from_the_shipped_weights() -> None:
     row = json.loads(r.stdout)["av_gen"]
     assert row["decisions_per_second"] > 0 and row["weights"].endswith("models/av_gen.pt")
     assert not {"breakdown_ms_per_decision", "process_ms_per_decision", "low_level_steps_per_decision"} & set(row)
+    assert "benchmark av_gen: timed" in r.stderr and "warm-up" not in r.stderr  # no bar for 0 warm-up updates

@@ -3,7 +3,11 @@
 ``decisions_per_second`` counts policy decisions: waypoints for AV-WaN / AV-GeN, low-level
 actions for AV-NAV, over rollouts and PPO updates (validation, which a training run adds every
 ``val_every`` updates, is not timed). Before timing, every training scene is generated (a run
-does that once, in its first minutes) and ``--warmup`` updates are run. ``--nproc N`` times N
+does that once, in its first minutes) and ``--warmup`` updates are run, 10 by default: the first
+updates of a run fill the depth, BRIR and audio caches (and touch their memory for the first time).
+With 3 of them the benchmark under-reported two AV-WaN processes' steady rate by a quarter (77
+decisions/s, against 103-104 after 10 and 107 after 40, timed within the same hour). Process 0
+shows a progress bar per phase on stderr; the JSON goes to stdout. ``--nproc N`` times N
 data-parallel processes as ``train --nproc N`` runs them (DD-PPO over torch.distributed, one
 gradient all-reduce per minibatch) and reports the decisions of all of them per second of wall
 time. The default is the presets' own ``train.nproc`` (2 for the cpu presets: what one training
@@ -62,14 +66,18 @@ def _measure(
 
     cfg = load_config(name, preset, {"train": {"val_every": 10**9, "checkpoint_every": 10**9}})
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(cfg, tmp, progress=False, max_updates=warmup, rank=rank, world=world)
+        # the trainer's progress bar (process 0, on stderr), one per phase
+        trainer = Trainer(cfg, tmp, max_updates=warmup, rank=rank, world=world)
         source = start_weights(trainer.policy, cfg, weights) if weights else None
         trainer.validate_at_end = False  # rollouts and PPO updates only, no validation episodes
         t_scenes = time.monotonic()
         for sid in scene_ids(cfg.env.scene_split)[: cfg.env.num_scenes]:
             trainer.library.get(sid)
         t_scenes = time.monotonic() - t_scenes
+        shown = trainer.progress
+        trainer.progress_label, trainer.progress = f"benchmark {name}: warm-up", shown and warmup > 0
         trainer.run()
+        trainer.progress_label, trainer.progress = f"benchmark {name}: timed", shown
         if world > 1:
             dist.barrier()
         clock = StageClock()
@@ -133,7 +141,12 @@ def main(argv: list[str] | None = None) -> int:
         help="configs to time: names (train --list) or YAML files (default: av_nav av_wan av_gen)",
     )
     p.add_argument("--preset", default="cpu", help="preset of every config (default cpu)")
-    p.add_argument("--warmup", type=int, default=3, help="updates before timing (default 3)")
+    p.add_argument(
+        "--warmup",
+        type=int,
+        default=10,
+        help="updates run before timing, while the depth, BRIR and audio caches fill (default 10)",
+    )
     p.add_argument("--updates", type=int, default=5, help="timed updates (default 5)")
     p.add_argument(
         "--nproc", type=int, help="data-parallel processes, as train --nproc (default: the presets' train.nproc)"
