@@ -3,6 +3,8 @@
 - Isolation: this pytest process and every ROS process it starts use a ROS_DOMAIN_ID of their
   own (derived from the pid) and discovery limited to localhost, so concurrent runs never see
   each other's topics.
+- The header names the machine (CPU, cores, NumPy / torch and their BLAS), so that a failure on
+  a new machine is read against it.
 - Slow tests (training, long benchmarks) are marked ``slow`` and skipped unless ``--run-slow``
   (``make test-slow``) asks for them.
 """
@@ -38,5 +40,12 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(skip)
 
 
-def pytest_report_header(config: pytest.Config) -> str:
-    return f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (isolated, localhost discovery)"
+def pytest_report_header(config: pytest.Config) -> list[str]:
+    """The machine first: a failure on a new CPU (another BLAS / oneDNN path, another speed) is
+    read against it."""
+    from avgen_sim import machine
+
+    return [
+        f"machine: {machine.summary()}",
+        f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (isolated, localhost discovery)",
+    ]

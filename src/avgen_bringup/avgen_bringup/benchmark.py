@@ -16,8 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
-import platform
 import struct
 import sys
 import time
@@ -34,6 +32,7 @@ from avgen_bringup.timing import STAGES, stage_latencies, steps_per_second
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, Waypoint
 from avgen_msgs.srv import ResetEpisode
 from avgen_policy.checkpoint import load
+from avgen_sim import machine
 from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS
 from avgen_sim.errors import AvgenError
@@ -172,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         "stages": stages,
         "stage_definitions": {k: {"from": list(v[0]), "to": v[1]} for k, v in STAGES.items() if k in stages},
         "restarts": supervisor.events,
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform()},
+        "machine": machine.describe(),
     }
     text = json.dumps(result, indent=1)
     print(text)

@@ -18,12 +18,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 
 import numpy as np
 
-from avgen_sim import sounds
+from avgen_sim import machine, sounds
 from avgen_sim.acoustics import BRIRModel
 from avgen_sim.audio import AudioRenderer
 from avgen_sim.cli import pin_to_one_core, tool
@@ -127,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     cpu = None if args.all_cores else pin_to_one_core()
     library = SceneLibrary()
     steps = 30 if args.quick else args.steps
-    result: dict = {"machine": platform.processor() or platform.machine(), "pinned_cpu": cpu, "envs": args.envs}
+    result: dict = {"machine": machine.describe(), "pinned_cpu": cpu, "envs": args.envs}
     result["scene_build_ms"] = round(bench_scene_build(3 if args.quick else 10), 2)
     result["depth_ms"] = round(bench_depth(library, 30 if args.quick else 300), 3)
     sps, stats = bench_steps(library, args.envs, steps, 4096, warmup=50 if args.quick else 400)
