@@ -14,7 +14,10 @@ from avgen_policy.networks import RecurrentPolicy
 
 
 def to_tensors(obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in obs.items() if k != "alt_spectrogram"}
+    """The policy's inputs: everything but AFSO's alternative audio and the oracle's labels."""
+    return {
+        k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in obs.items() if k not in ("alt_spectrogram", "oracle")
+    }
 
 
 class Agent:

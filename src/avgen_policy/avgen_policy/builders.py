@@ -92,7 +92,16 @@ def build_env(
             alternatives,
             autoreset,
             config.env.depth_cache,
+            oracle_labels=training and config.imitation.updates > 0,
         )
     return WaypointEnv(
-        library, episodes, num_envs, waypoint_env_config(config), audio, augmenter, alternatives, autoreset
+        library,
+        episodes,
+        num_envs,
+        waypoint_env_config(config),
+        audio,
+        augmenter,
+        alternatives,
+        autoreset,
+        oracle_labels=training and config.imitation.updates > 0,
     )

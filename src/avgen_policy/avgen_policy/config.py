@@ -14,6 +14,7 @@ from typing import Literal
 
 from avgen_policy.afso import AFSOConfig
 from avgen_policy.augment import AugmentConfig
+from avgen_policy.imitation import ImitationConfig
 from avgen_policy.networks import ModelConfig
 from avgen_policy.ppo import PPOConfig
 from avgen_sim.config import ConfigError, from_dict, load_yaml
@@ -77,6 +78,7 @@ class AgentConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     afso: AFSOConfig = field(default_factory=lambda: AFSOConfig(enabled=False))
     augment: AugmentConfig = field(default_factory=lambda: AugmentConfig(mixup=False, reverse=False))
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)
     train: LoopConfig = field(default_factory=LoopConfig)
 
     def __post_init__(self) -> None:

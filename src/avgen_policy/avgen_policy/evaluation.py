@@ -1,5 +1,7 @@
-"""Evaluating agents on fixed episodes: learned checkpoints, and the two reference agents every
-table needs (random actions; an oracle following the true shortest path).
+"""Evaluating agents on fixed episodes: learned checkpoints, and the reference agents every
+table needs: random actions; ``oracle``, following the true shortest path action by action; and
+``waypoint_oracle``, AV-WaN's pipeline (maps, navigability mask, planner) driven by the geodesic
+waypoint oracle (:meth:`WaypointEnv.oracle_targets`), the ceiling of a waypoint policy.
 
 AV-WaN and AV-GeN act deterministically (argmax over the masked waypoints), AV-NAV samples, as
 SoundSpaces evaluates. Episodes run in parallel environments; an environment that finishes takes
@@ -25,7 +27,7 @@ from avgen_sim.episodes import Episode
 from avgen_sim.sounds import SoundBank
 from avgen_sim.world import SceneLibrary
 
-REFERENCE_AGENTS = ("random", "oracle")
+REFERENCE_AGENTS = ("random", "oracle", "waypoint_oracle")
 
 
 def _row(ep: Episode, metrics: dict, decisions: int, actions: Sequence[int] = ()) -> dict:
@@ -110,6 +112,26 @@ def _loop(
     return [rows[i] for i in range(len(episodes))], trajectories
 
 
+def _run_waypoint_oracle(env, episodes: list[Episode], progress: bool):
+    fresh = set()  # envs whose navigability masks are not yet computed (a step computes them)
+
+    def reset_one(e: int, ep: Episode) -> None:
+        env.reset_one(e, ep)
+        fresh.add(e)
+
+    def choose(_obs, _active):
+        if fresh:
+            env.observe()
+            fresh.clear()
+        return env.oracle_waypoints()
+
+    def step(actions, active):
+        _, _, done, info = env.step(actions, active)
+        return done, info
+
+    return _loop(env, episodes, choose, progress, reset_one, step, "waypoint_oracle")
+
+
 def evaluate(
     spec: str,
     episodes: Sequence[Episode],
@@ -125,15 +147,21 @@ def evaluate(
     a checkpoint file, a shipped model name, ``random`` or ``oracle``."""
     if not episodes:
         raise ValueError("no episodes to evaluate")
-    if spec in REFERENCE_AGENTS:
+    if spec in ("random", "oracle"):
         library = library or SceneLibrary()
         rows, traj = _run_reference(spec, episodes, library, num_envs, seed, progress)
         return rows, traj, spec
-    if policy is None:
+    if spec == "waypoint_oracle":
+        from avgen_policy.config import load_config  # the cpu preset's maps and planner; no network
+
+        config = config or load_config("av_wan", "cpu")
+    elif policy is None:
         policy, config, _ = load_policy(spec)
     library = library or build_library(config)
     n = min(num_envs, len(episodes))
     env = build_env(config, library, list(episodes), n, seed=seed, training=False, bank=bank, autoreset=False)
+    if policy is None:
+        return (*_run_waypoint_oracle(env, list(episodes), progress), spec)
     agent = Agent(policy, n, deterministic=config.agent != "av_nav", seed=seed)
     state = {"obs": None}
 

@@ -20,6 +20,7 @@ from torch import nn
 from torch.distributions import Categorical
 
 from avgen_policy.afso import AFSOConfig, info_nce, sample_indices
+from avgen_policy.imitation import imitation_loss
 from avgen_policy.networks import RecurrentPolicy, prepare_spectrogram
 
 
@@ -39,6 +40,7 @@ class PPOConfig:
     adam_eps: float = 1e-5
     updates: int = 10000
     linear_decay: bool = True
+    lr_floor: float = 0.0  # the decay stops at this share of lr and clip (0: down to 0, as ss_baselines)
     clipped_value_loss: bool = True
     normalize_advantages: bool = True
 
@@ -81,6 +83,14 @@ class Rollout:
             self.obs[k][t + 1] = v
         self.masks[t + 1] = 1.0 - np.asarray(done, dtype=np.float32)
         self.t += 1
+
+    def copy(self) -> Rollout:
+        """An independent copy (the trainer refills its one rollout in place every update)."""
+        out = Rollout.__new__(Rollout)
+        out.__dict__.update({k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self.__dict__.items()})
+        out.obs = {k: v.copy() for k, v in self.obs.items()}
+        out.state0 = self.state0.clone()
+        return out
 
     @property
     def full(self) -> bool:
@@ -168,14 +178,26 @@ class PPO:
         self.update_count = 0
 
     def schedule(self, update: int) -> tuple[float, float]:
-        """Learning rate and clip for update ``update`` (linear decay to 0 over ``updates``)."""
+        """Learning rate and clip for update ``update``: linear decay over ``updates`` down to
+        ``lr_floor`` of their start (a run that stops on its time budget, or a PPO phase after a
+        warm start, would otherwise spend its last third at a learning rate near 0)."""
         cfg = self.config
         frac = 1.0 - update / max(1, cfg.updates) if cfg.linear_decay else 1.0
-        frac = max(frac, 0.0)
+        frac = max(frac, cfg.lr_floor, 0.0)
         return cfg.lr * frac, cfg.clip * frac
 
-    def update(self, rollout: Rollout) -> dict[str, float]:
+    def update(self, rollout: Rollout, imitate: bool = False, replay: bool = False) -> dict[str, float]:
+        """One PPO update on ``rollout``. With ``imitate`` the clipped surrogate is replaced by
+        :func:`imitation_loss` against the teacher's choices stored as ``rollout.obs["oracle"]``
+        (the value, entropy and AFSO terms stay): behaviour cloning / DAgger on the same data
+        path, so a warm start and the PPO that follows it share one update.
+
+        ``replay``: one more imitation pass over an earlier rollout (DAgger's aggregated data):
+        one epoch, no value loss (its returns are of an older policy), the schedule and the
+        update count untouched."""
         cfg = self.config
+        imitate = imitate or replay
+        epochs, value_coef = (1, 0.0) if replay else (cfg.epochs, cfg.value_coef)
         lr, clip = self.schedule(self.update_count)
         for group in self.optimizer.param_groups:
             group["lr"] = lr
@@ -185,7 +207,8 @@ class PPO:
             mean, std = _global_mean_std(adv_t)
             adv_t = (adv_t - mean) / (std + 1e-5)
         T, E = rollout.T, rollout.E
-        obs = {k: torch.from_numpy(v[:T]) for k, v in rollout.obs.items() if k != "alt_spectrogram"}
+        obs = {k: torch.from_numpy(v[:T]) for k, v in rollout.obs.items() if k not in ("alt_spectrogram", "oracle")}
+        teacher = torch.from_numpy(rollout.obs["oracle"][:T]) if imitate else None
         alt_all = torch.from_numpy(rollout.obs["alt_spectrogram"][:T]) if "alt_spectrogram" in rollout.obs else None
         actions = torch.from_numpy(rollout.actions)
         old_log_probs = torch.from_numpy(rollout.log_probs)
@@ -200,10 +223,11 @@ class PPO:
             "approx_kl": 0.0,
             "clip_fraction": 0.0,
             "stop_prob": 0.0,
+            "imitation_accuracy": 0.0,
         }
         per_mb = E // cfg.minibatches
         n = 0
-        for _ in range(cfg.epochs):
+        for _ in range(epochs):
             order = torch.randperm(E, generator=self.generator) if cfg.minibatches > 1 else torch.arange(E)
             for m in range(cfg.minibatches):
                 envs = order[m * per_mb : (m + 1) * per_mb]
@@ -230,7 +254,10 @@ class PPO:
                     clip,
                     cfg.clipped_value_loss,
                 )
-                loss = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+                if teacher is not None:
+                    policy_loss, accuracy = imitation_loss(logits, teacher[:, envs])
+                    stats["imitation_accuracy"] += float(accuracy)
+                loss = policy_loss + value_coef * value_loss - cfg.entropy_coef * entropy
                 afso_loss = torch.zeros(())
                 if z is not None:
                     afso_loss = info_nce(z, z_alt, self.afso.temperature)
@@ -251,7 +278,8 @@ class PPO:
                 stats["entropy"] += float(entropy.detach())
                 stats["afso_loss"] += float(afso_loss.detach())
                 n += 1
-        self.update_count += 1
+        if not replay:
+            self.update_count += 1
         out = {k: v / n for k, v in stats.items()}
         out.update(lr=lr, clip=clip)
         return out

@@ -35,6 +35,7 @@ from avgen_policy.agent import Agent, to_tensors
 from avgen_policy.builders import build_env, build_library, build_policy, training_sampler
 from avgen_policy.config import AgentConfig
 from avgen_policy.evaluation import evaluate
+from avgen_policy.imitation import mix_actions
 from avgen_policy.ppo import PPO, Rollout
 from avgen_sim.config import flat_values
 from avgen_sim.episodes import load_split
@@ -58,6 +59,9 @@ TRAIN_FIELDS = [
     "lr",
     "stop_prob",
     "distance_to_goal",
+    "imitation_accuracy",
+    "replay_accuracy",
+    "beta",
 ]
 VAL_FIELDS = ["update", "decisions", "elapsed_s", "episodes", "spl", "sr", "sna", "distance_to_goal"]
 
@@ -101,6 +105,8 @@ class Trainer:
         self.policy = build_policy(config)
         self.ppo = PPO(self.policy, config.ppo, config.afso, seed=worker_seed)
         self.agent = Agent(self.policy, config.ppo.num_envs, deterministic=False, seed=worker_seed)
+        self.mix_rng = np.random.default_rng(worker_seed + 29)  # DAgger's oracle-or-policy draws
+        self.replay: deque[Rollout] = deque(maxlen=max(1, config.imitation.replay))  # earlier labelled rollouts
         self.decisions = 0
         self.elapsed = 0.0
         self.best_spl = -1.0
@@ -137,6 +143,7 @@ class Trainer:
             "augment_rng": aug.rng.bit_generator.state if aug is not None else None,
             "ppo_generator": self.ppo.generator.get_state(),
             "agent_generator": self.agent.generator.get_state(),
+            "mix_rng": self.mix_rng.bit_generator.state,
         }
 
     def _resume(self) -> None:
@@ -157,6 +164,8 @@ class Trainer:
             aug.rng.bit_generator.state = data["augment_rng"]
         self.ppo.generator.set_state(data["ppo_generator"])
         self.agent.generator.set_state(data["agent_generator"])
+        if data.get("mix_rng") is not None:
+            self.mix_rng.bit_generator.state = data["mix_rng"]
         if self.rank == 0:
             for name in ("train.csv", "val.csv"):
                 drop_rows_after(self.out / name, self.ppo.update_count)
@@ -221,8 +230,12 @@ class Trainer:
             t0 = time.monotonic()
             rollout.start(obs, self.agent.state, masks)
             ended: list[dict] = []
+            imitate = cfg.imitation.active(self.ppo.update_count)
+            beta = cfg.imitation.beta(self.ppo.update_count) if imitate else 0.0
             for _ in range(T):
                 actions, log_probs, values = self.agent.act(obs)
+                if imitate:  # DAgger: the oracle acts with probability beta
+                    actions, _ = mix_actions(actions, obs["oracle"], beta, self.mix_rng)
                 obs, reward, done, info = self.env.step(actions)
                 rollout.add(actions, log_probs, values, reward, done, obs)
                 self.agent.episode_ended(done)
@@ -238,7 +251,12 @@ class Trainer:
             with torch.no_grad():
                 _, last_values, _, _ = self.policy(to_tensors(obs), self.agent.state, self.agent.masks)
             rollout.values[T] = last_values.numpy()
-            stats = self.ppo.update(rollout)
+            stats = self.ppo.update(rollout, imitate=imitate)
+            stats["beta"] = beta
+            if imitate and cfg.imitation.replay:
+                replayed = [self.ppo.update(r, replay=True)["imitation_accuracy"] for r in self.replay]
+                stats["replay_accuracy"] = float(np.mean(replayed)) if replayed else float("nan")
+                self.replay.append(rollout.copy())
             self.decisions += T * E * self.world
             self.elapsed = time.monotonic() - start
             rate = T * E * self.world / max(time.monotonic() - t0, 1e-9)
@@ -274,7 +292,11 @@ class Trainer:
                 if k in row and np.isfinite(row[k]):
                     writer.add_scalar(f"train/{k}", row[k], self.decisions)
             bar.update(1)
-            bar.set_postfix(dps=f"{rate:.0f}", R=f"{row['reward']:.2f}", SPL=f"{row['spl']:.2f}", SR=f"{row['sr']:.2f}")
+            postfix = {"dps": f"{rate:.0f}", "R": f"{row['reward']:.2f}", "SPL": f"{row['spl']:.2f}"}
+            postfix["SR"] = f"{row['sr']:.2f}"
+            if imitate:
+                postfix.update(acc=f"{stats['imitation_accuracy']:.2f}", beta=f"{beta:.2f}")
+            bar.set_postfix(postfix)
             last_stats = row
             if validating:
                 val = self.validate()

@@ -22,7 +22,15 @@ import numpy as np
 
 from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
 from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
-from avgen_planner.planner import STOP_INDEX, Lattice, PlannerConfig, WaypointPlanner, lattice_mask
+from avgen_planner.planner import (
+    NUM_WAYPOINTS,
+    STOP_INDEX,
+    Lattice,
+    PlannerConfig,
+    WaypointPlanner,
+    lattice_mask,
+    waypoint_position,
+)
 from avgen_policy.augment import SoundAugmenter
 from avgen_sim.audio import AudioRenderer, render, render_steady
 from avgen_sim.env import BatchedNavEnv, EnvConfig, RewardConfig
@@ -111,8 +119,10 @@ class WaypointEnv:
         augmenter: SoundAugmenter | None = None,
         alternatives: bool = False,
         autoreset: bool = True,
+        oracle_labels: bool = False,
     ) -> None:
         self.config = cfg = config or WaypointEnvConfig()
+        self.oracle_labels = oracle_labels  # observations carry "oracle": the oracle's choices (imitation)
         if cfg.map_crop % cfg.map_pool:
             raise ValueError(f"map_crop {cfg.map_crop} must be a multiple of map_pool {cfg.map_pool}")
         self.audio = AugmentedAudio(audio or AudioRenderer(), augmenter)
@@ -176,6 +186,8 @@ class WaypointEnv:
         navigable = np.stack([lattice_mask(lattice) for lattice in self._lattices])
         navigable[:, STOP_INDEX] = True
         obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic, "navigable": navigable}
+        if self.oracle_labels:
+            obs["oracle"] = self.oracle_targets()
         if self.alternatives:
             obs["alt_spectrogram"] = np.stack(
                 [
@@ -196,6 +208,51 @@ class WaypointEnv:
         """Start a new episode in one env (evaluation refills finished slots this way)."""
         self.core.reset_env(env, episode)
         self._begin(np.array([env]))
+
+    # -- the waypoint oracle ------------------------------------------------------------------
+    def oracle_targets(self) -> np.ndarray:
+        """(E, 81) bool: the waypoint oracle's choices at the current decision, for imitation
+        (a soft target over the ties) and as a reference agent.
+
+        Privileged: among the waypoints the agent's own navigability mask allows (those of the
+        last :meth:`observe`), the ones whose navigation-graph node is geodesically nearest the
+        goal; STOP exactly when the agent stands on the goal node. A waypoint off the graph
+        (inside furniture, beyond the walls) is never chosen. Where no allowed waypoint lands on
+        the graph, every allowed move is a choice (the planner then explores)."""
+        out = np.zeros((self.num_envs, NUM_WAYPOINTS), dtype=bool)
+        pose = self.core.map_pose()
+        index = np.arange(NUM_WAYPOINTS)
+        for e in range(self.num_envs):
+            entry, res = self.core.entry(e), self.core.resolved[e]
+            hops = self.core._hops[e]
+            g = entry.graph
+            here = self.core.local_node(e)
+            if here == res.goal_node:
+                out[e, STOP_INDEX] = True
+                continue
+            lattice = self._lattices[e]
+            allowed = lattice_mask(lattice) if lattice is not None else np.ones(NUM_WAYPOINTS, dtype=bool)
+            allowed[STOP_INDEX] = False
+            if not allowed.any():  # the map shows no way out: STOP is the policy's only choice too
+                out[e, STOP_INDEX] = True
+                continue
+            cost = np.full(NUM_WAYPOINTS, np.iinfo(np.int32).max, dtype=np.int64)
+            x, y, yaw = pose[e]
+            for i in index[allowed].tolist():
+                wx, wy = waypoint_position(i, (x, y, yaw), g.grid_size)
+                node = g.node_at(wx, wy)
+                if node >= 0 and hops[node] >= 0:
+                    cost[i] = hops[node]
+            best = cost.min()
+            out[e] = (cost == best) & allowed if best < np.iinfo(np.int32).max else allowed
+        return out
+
+    def oracle_waypoints(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        """(E,) one oracle waypoint per env: the first of the ties, or a random one with ``rng``."""
+        targets = self.oracle_targets()
+        if rng is None:
+            return targets.argmax(axis=1)
+        return np.array([rng.choice(np.flatnonzero(row)) for row in targets], dtype=np.int64)
 
     # -- one decision -------------------------------------------------------------------------
     def step(self, waypoints: np.ndarray, active: np.ndarray | None = None):
@@ -267,9 +324,11 @@ class LowLevelEnv:
         alternatives: bool = False,
         autoreset: bool = True,
         depth_cache: int = 8192,
+        oracle_labels: bool = False,
     ) -> None:
         self.audio = AugmentedAudio(audio or AudioRenderer(), augmenter)
         self.alternatives = alternatives
+        self.oracle_labels = oracle_labels  # observations carry "oracle": the shortest-path actions (imitation)
         self.core = BatchedNavEnv(
             library,
             episodes,
@@ -287,6 +346,8 @@ class LowLevelEnv:
 
     def _with_alternatives(self, obs: dict) -> dict:
         obs = {"depth": obs["depth"], "spectrogram": obs["spectrogram"]}
+        if self.oracle_labels:
+            obs["oracle"] = self.core.oracle_action_sets()
         if self.alternatives:
             pose = self.core.map_pose()
             obs["alt_spectrogram"] = np.stack(

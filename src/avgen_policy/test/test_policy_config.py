@@ -70,7 +70,8 @@ def test_every_agent_and_ablation_has_both_presets():
         ({"env": {"onset_mode": "loud"}}, r"env\.onset_mode: must be one of"),
         ({"afso": {"enabled": "yes"}}, r"afso\.enabled: expected true or false"),
         ({"env": {"map_pool": 2}}, r"model\.map_size .* must equal"),
-        ({"env": {"min_geodesic": 12.0}}, r"max_geodesic \(12\.0\) must exceed min_geodesic \(12\.0\)"),
+        ({"env": {"max_geodesic": 12.0, "min_geodesic": 12.0}}, r"max_geodesic \(12\.0\) must exceed min_geodesic"),
+        ({"imitation": {"beta_start": 2.0}}, r"imitation\.beta_start must be in 0\.\.1"),
         ({"env": {"min_geodesic": -1.0}}, r"min_geodesic must be at least 0"),
     ],
 )

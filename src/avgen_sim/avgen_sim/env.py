@@ -348,6 +348,17 @@ class BatchedNavEnv:
             out[env] = res.entry.graph.oracle_action(self.local_node(env), int(self.heading[env]), res.goal_node)
         return out
 
+    def oracle_action_sets(self) -> np.ndarray:
+        """(E, 4) bool: the actions of every env that keep to an oracle path (imitation labels)."""
+        return np.stack(
+            [
+                self.resolved[e].entry.graph.oracle_action_set(
+                    self.local_node(e), int(self.heading[e]), self.resolved[e].goal_node
+                )
+                for e in range(self.num_envs)
+            ]
+        )
+
     @property
     def depth_cache_stats(self) -> dict[str, int]:
         return {"hits": self._depth.hits, "misses": self._depth.misses, "capacity": self._depth.capacity}

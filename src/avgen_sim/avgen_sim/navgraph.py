@@ -241,6 +241,24 @@ class NavGraph:
             return TURN_LEFT
         return TURN_RIGHT
 
+    def oracle_action_set(self, node: int, heading: int, goal: int) -> np.ndarray:
+        """(4,) bool: every action that keeps to an oracle path (shortest, fewest turns), for
+        imitation: where a left and a right turn tie, both are right. STOP exactly at the goal."""
+        out = np.zeros(4, dtype=bool)
+        if node == goal:
+            out[STOP] = True
+            return out
+        cost = self.oracle_cost_to(goal)
+        here = cost[node, heading]
+        if here < 0:  # the goal cannot be reached from here: no action is better than another
+            out[[MOVE_FORWARD, TURN_LEFT, TURN_RIGHT]] = True
+            return out
+        nb = self.neighbors[node, heading]
+        out[MOVE_FORWARD] = nb >= 0 and cost[nb, heading] == here - TURN_BASE
+        out[TURN_LEFT] = cost[node, (heading + 1) % 4] == here - 1
+        out[TURN_RIGHT] = cost[node, (heading - 1) % 4] == here - 1
+        return out
+
     def step(self, node: np.ndarray, heading: np.ndarray, action: np.ndarray):
         """Vectorised transition. Returns (node, heading, collided) arrays."""
         node = np.asarray(node)

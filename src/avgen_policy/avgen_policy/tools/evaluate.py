@@ -4,11 +4,13 @@ Examples:
   ros2 run avgen_policy evaluate --checkpoint av_gen --split test_unheard --json results/av_gen.json
   ros2 run avgen_policy evaluate --checkpoint runs/av_wan/best.pt --split val_unheard --episodes 100 --json v.json
   ros2 run avgen_policy evaluate --checkpoint oracle --split test_heard --json oracle.json
+  ros2 run avgen_policy evaluate --checkpoint waypoint_oracle --split test_unheard --episodes 200
   ros2 run avgen_policy evaluate --checkpoint av_gen --sounds ~/my_sounds --split test_unheard --json mine.json
   ros2 run avgen_policy evaluate --checkpoint av_gen --scene ~/maps/office.yaml --episodes 50 --json office.json
 
 --checkpoint is a checkpoint file, a shipped model (av_nav, av_wan, av_gen) or a reference agent
-(random, oracle). Prints a Markdown table; --json writes the summary and per-episode rows (and a
+(random; oracle, the shortest path action by action; waypoint_oracle, AV-WaN's maps and planner
+driven by the geodesic waypoint oracle). Prints a Markdown table; --json writes the summary and per-episode rows (and a
 .md table beside it); --pictures K draws the trajectories of the first K episodes.
 """
 
@@ -45,7 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="ros2 run avgen_policy evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--checkpoint", required=True, help="checkpoint file, shipped model name, random or oracle")
+    p.add_argument(
+        "--checkpoint", required=True, help="checkpoint file, shipped model name, random, oracle or waypoint_oracle"
+    )
     p.add_argument("--split", default="test_unheard", choices=sorted(EPISODE_SPLITS), help="benchmark split")
     p.add_argument("--episodes", type=int, help="only the first N episodes")
     p.add_argument("--sounds", metavar="DIR", help="use every sound of this folder (round-robin) instead")
