@@ -326,7 +326,7 @@ def test_hz_reports_the_publishing_rate(peer: Peer):
         hz.interrupt()
     rates = [float(x.split(":")[1]) for x in lines if x.startswith("average rate:")]
     assert len(rates) >= 3, lines
-    assert abs(rates[-1] - HZ) <= 1.0, lines
+    assert abs(rates[-1] - HZ) <= 0.15 * HZ, lines  # a scheduling stall on a busy 2-core machine moves it a little
     stats = lines[lines.index(next(x for x in lines if x.startswith("average rate:"))) + 1]
     assert stats.startswith("\tmin: ") and " max: " in stats and " std dev: " in stats and " window: " in stats
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import subprocess
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -16,12 +15,21 @@ def _clean_env(**extra: str) -> dict[str, str]:
     return env
 
 
-def test_second_setup_does_nothing_and_takes_seconds():
-    start = time.monotonic()
+def _work_marks() -> dict[str, int]:
+    """Modification times of what a step that does work writes: pip's site-packages, the
+    requirements stamp, colcon's build stamp and its log folder."""
+    site = next((ROOT / ".venv/lib").glob("python3.11/site-packages"))
+    paths = [site, ROOT / ".venv/.avgen-requirements.sha256", ROOT / "install/.avgen-build.sha256", ROOT / "log"]
+    return {str(p): p.stat().st_mtime_ns for p in paths}
+
+
+def test_second_setup_does_nothing():
+    """A warm set-up redoes no step. Checked by what the steps would write, not by the wall
+    clock: a loaded or slower machine takes longer without doing more."""
+    before = _work_marks()
     result = subprocess.run(
         [str(ROOT / "tools/setup.sh")], capture_output=True, text=True, env=_clean_env(), timeout=300
     )
-    elapsed = time.monotonic() - start
     assert result.returncode == 0, result.stdout + result.stderr
     lines = [line for line in result.stdout.splitlines() if line.startswith("setup: [")]
     assert len(lines) == 5
@@ -29,7 +37,7 @@ def test_second_setup_does_nothing_and_takes_seconds():
     assert "(up to date)" in lines[2]
     assert "(nothing to rewrite)" in lines[3]
     assert "(up to date)" in lines[4]
-    assert elapsed < 10, f"warm setup took {elapsed:.1f} s"
+    assert _work_marks() == before, "a warm set-up reinstalled or rebuilt something"
 
 
 def test_broken_requirement_fails_with_one_clear_line(tmp_path: Path):

@@ -175,8 +175,14 @@ def test_run_time_parameters_change_the_running_node(sim) -> None:
 
     assert probe.spin_until(aborted, 10.0)
     assert aborted()[-1].max_steps == 500  # the episode that was running when it changed
-    assert probe.spin_until(lambda: got["audio"], 30.0)
-    t0 = convert.seconds(got["audio"][-1].header.stamp)
+
+    # The new episode's step 0 is stamped as its first (reliable) status; the last audio received may
+    # still be the aborted episode's, so it cannot tell the stamp.
+    def started():
+        return [s for s in got["status"] if s.episode_id == r.episode_id and s.step == 0]
+
+    assert probe.spin_until(started, 30.0)
+    t0 = convert.seconds(started()[0].header.stamp)
     for k in range(2):
         assert probe.spin_until(lambda k=k: t0 + k in stamps(got["audio"]), 30.0)
         msg = DiscreteAction(action=DiscreteAction.TURN_LEFT)

@@ -86,7 +86,12 @@ def logs(out: Path) -> str:
 
 def test_node_graph_takes_the_evaluators_actions(av_wan_checkpoint: Path, tmp_path: Path) -> None:
     episode = replace(load_split(SPLIT)[INDEX], max_steps=MAX_STEPS)
-    rows, _, agent = evaluate(str(av_wan_checkpoint), [episode], num_envs=1, seed=0, progress=False)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # policy_node's default: the same kernels, so argmax near-ties fall the same way
+    try:
+        rows, _, agent = evaluate(str(av_wan_checkpoint), [episode], num_envs=1, seed=0, progress=False)
+    finally:
+        torch.set_num_threads(threads)
     expected = rows[0]
     assert agent == "av_wan" and len(expected["actions"]) == expected["num_actions"] > 0
 

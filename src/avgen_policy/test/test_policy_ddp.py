@@ -67,7 +67,12 @@ def _worker(rank: int, world: int, port: int, queue) -> None:
 
 
 def test_two_processes_match_one_process():
-    single = updated_parameters(slice(0, E))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as each worker: the same kernels on both sides, whatever the machine picks
+    try:
+        single = updated_parameters(slice(0, E))
+    finally:
+        torch.set_num_threads(threads)
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

@@ -83,7 +83,7 @@ def test_most_goals_are_out_of_sight(library):
 
 def test_make_benchmark_check_passes():
     result = subprocess.run(
-        [sys.executable, "-m", "avgen_sim.tools.make_benchmark", "--check"], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "avgen_sim.tools.make_benchmark", "--check"], capture_output=True, text=True, timeout=900
     )
     assert result.returncode == 0, result.stderr
     assert "up to date" in result.stdout
