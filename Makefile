@@ -32,7 +32,7 @@ benchmark: setup ## every benchmark, JSON into runs/benchmarks/ (simulator, trai
 	@mkdir -p runs/benchmarks
 	@$(RUN) ros2 run avgen_sim benchmark > runs/benchmarks/sim.json && cat runs/benchmarks/sim.json
 	@$(RUN) ros2 run avgen_policy benchmark --weights shipped --nproc 1 > runs/benchmarks/policy_nproc1.json && cat runs/benchmarks/policy_nproc1.json
-	@$(RUN) ros2 run avgen_policy benchmark --weights shipped > runs/benchmarks/policy.json && cat runs/benchmarks/policy.json
+	@$(RUN) ros2 run avgen_policy benchmark --weights shipped --nproc 2 > runs/benchmarks/policy.json && cat runs/benchmarks/policy.json
 	@$(RUN) ros2 run avgen_bringup benchmark --checkpoint av_wan --json runs/benchmarks/loop.json > /dev/null
 	@cat runs/benchmarks/loop.json
 

@@ -14,6 +14,7 @@ import pytest
 from avgen_policy import checkpoint
 from avgen_policy.builders import build_policy
 from avgen_policy.config import load_config
+from avgen_sim import machine
 
 
 def run(tool: str, *args: str) -> subprocess.CompletedProcess:
@@ -31,9 +32,9 @@ def assert_clear_failure(r: subprocess.CompletedProcess, *needles: str) -> None:
 
 @pytest.fixture(scope="module")
 def av_wan_run(tmp_path_factory) -> Path:
-    """A run folder holding an AV-WaN last.pt."""
+    """A run folder holding an AV-WaN last.pt (of a 2-process run)."""
     out = tmp_path_factory.mktemp("run")
-    cfg = load_config("av_wan", "cpu")
+    cfg = load_config("av_wan", "cpu", {"train": {"nproc": 2}})
     checkpoint.save(out / "last.pt", checkpoint.model_payload(build_policy(cfg), cfg))
     return out
 
@@ -69,12 +70,12 @@ def test_train_resume_refuses_another_process_count(av_wan_run: Path) -> None:
     """--nproc is part of the run's config (each process adds ppo.num_envs envs to an update)."""
     r = run("train", "--config", "av_wan", "--resume", "--nproc", "3", "--out", str(av_wan_run))
     assert_clear_failure(r, "another config (train.nproc was 2, now 3)", "--nproc")
-    r = run("train", "--config", "av_wan", "--resume", "--set", "ppo.lr=1e-3", "--out", str(av_wan_run))
+    r = run("train", "--config", "av_wan", "--resume", "--nproc", "2", "--set", "ppo.lr=1e-3", "--out", str(av_wan_run))
     assert_clear_failure(r, "(ppo.lr was 0.0007, now 0.001)")
 
 
 @pytest.mark.parametrize(
-    ("args", "nproc"), [([], 2), (["--nproc", "1"], 1), (["--set", "train.nproc=3"], 3), (["--nproc", "4"], 4)]
+    ("args", "nproc"), [([], 1), (["--nproc", "2"], 2), (["--set", "train.nproc=3"], 3), (["--nproc", "4"], 4)]
 )
 def test_nproc_comes_from_the_preset_unless_given(args: list[str], nproc: int) -> None:
     r = run("train", "--config", "av_gen", *args, "--print-config")
@@ -186,6 +187,14 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
         "lr 0.0007 and clip 0.2" in md
     )
     assert "entropy 0.02, GAE gamma 0.99 and lambda 0.5" in md
+    assert "(linear decay over 300 updates, floor 0.2)" in md
+    assert (
+        "- imitation (DAgger on the geodesic waypoint oracle, `avgen_policy.imitation`): the first 200 updates; "
+        "the oracle acts with probability beta, 1 -> 0 over 100 updates; PPO from then on" in md
+    )
+    assert card["training_machine"].startswith(machine.cpu_model())
+    assert "- `imitation.updates: 0 -> 200`" in md and "- `model.hidden: 512 -> 128`" in md  # departures named
+    assert not any(d.startswith("train.") for d in card["departures"])
     # a 2-process checkpoint without "metrics_of" predates the gathering of every process's episodes
     assert (
         "- plateau test of the training reward (`learning_curves`): no training log "
@@ -209,12 +218,27 @@ def test_benchmark_rejects_bad_arguments(args: list[str], needle: str) -> None:
     assert_clear_failure(run("benchmark", *args), needle)
 
 
-def test_benchmark_needs_one_process_count(tmp_path: Path) -> None:
-    """By default the presets' own train.nproc is timed; configs that disagree must choose one."""
-    one = tmp_path / "one_core.yaml"
-    one.write_text("inherits: av_wan\npresets: {cpu: {train: {nproc: 1}}}\n")
-    r = run("benchmark", "--configs", "av_wan", str(one))
-    assert_clear_failure(r, "different numbers of processes (av_wan 2, ", "one_core.yaml 1); choose one with --nproc")
+def test_benchmark_times_each_config_with_its_presets_process_count(tmp_path: Path, monkeypatch, capsys) -> None:
+    """By default each config runs as its preset trains it (configs that disagree are timed in
+    groups); --nproc times them all with one count."""
+    from avgen_policy.tools import benchmark
+
+    two = tmp_path / "two_cores.yaml"
+    two.write_text("inherits: av_wan\npresets: {cpu: {train: {nproc: 2}}}\n")
+    groups = []
+
+    def fake_group(configs, nproc, args):
+        groups.append((configs, nproc))
+        return {name: {"nproc": nproc} for name in configs}
+
+    monkeypatch.setattr(benchmark, "_run_group", fake_group)
+    assert benchmark.main(["--configs", "av_wan", str(two), "av_gen"]) == 0
+    assert groups == [(["av_wan", "av_gen"], 1), ([str(two)], 2)]
+    out = json.loads(capsys.readouterr().out)
+    assert out["av_wan"] == {"nproc": 1} and out[str(two)] == {"nproc": 2} and out["machine"]["cpu"]
+    groups.clear()
+    assert benchmark.main(["--configs", "av_wan", str(two), "--nproc", "3"]) == 0
+    assert groups == [(["av_wan", str(two)], 3)]
 
 
 def test_set_reads_numbers_as_a_user_writes_them():
@@ -230,7 +254,8 @@ def test_set_reads_numbers_as_a_user_writes_them():
 
 
 def test_train_refuses_a_folder_another_training_is_writing(tmp_path: Path) -> None:
-    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    # killed below; it must outlive however long train takes to start on a slow machine
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(3600)"])
     try:
         (tmp_path / "run.lock").write_text(f"{other.pid}\n")
         r = run("train", "--config", "av_wan", "--out", str(tmp_path), "--max-updates", "1")

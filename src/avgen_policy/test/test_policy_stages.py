@@ -117,7 +117,11 @@ def test_an_instrumented_run_trains_the_same_and_covers_every_stage(name: str, t
         expected.discard("afso_alternative")
     assert name == "av_nav" or trainer.env.alternatives
     assert expected <= set(clock.calls), expected - set(clock.calls)
-    assert clock.calls["policy_act"] == 2 * 4 and clock.calls["ppo_update"] == 2
+    # 2 updates; while imitating, each also trains again on the rollouts kept from before it
+    im = trainer.config.imitation
+    replays = sum(min(u, im.replay) for u in range(2) if im.active(u))
+    assert clock.calls["policy_act"] == 2 * 4 and clock.calls["ppo_update"] == 2 + replays
+    assert name == "av_nav" or replays == 1  # the cpu presets of the waypoint agents imitate with replay
     decisions = 2 * 2 * 4
     if name == "av_nav":
         assert clock.low_steps == decisions  # one action per decision

@@ -10,8 +10,9 @@ decisions/s, against 103-104 after 10 and 107 after 40, timed within the same ho
 shows a progress bar per phase on stderr; the JSON goes to stdout. ``--nproc N`` times N
 data-parallel processes as ``train --nproc N`` runs them (DD-PPO over torch.distributed, one
 gradient all-reduce per minibatch) and reports the decisions of all of them per second of wall
-time. The default is the presets' own ``train.nproc`` (2 for the cpu presets: what one training
-run on this 2-core machine gets); ``--nproc 1`` gives the figure of one process on one core.
+time. By default each config runs with its preset's own ``train.nproc`` (cpu presets: 1 for the
+waypoint agents, whose two runs share a 2-core machine, 2 for AV-NAV); ``--nproc N`` times every
+config with N.
 
 Where the time goes: ``process_ms_per_decision`` is process 0's wall time per decision of its own,
 and ``breakdown_ms_per_decision`` splits it into stages (exclusive times, biggest first, plus
@@ -37,6 +38,7 @@ from avgen_policy import checkpoint
 from avgen_policy.config import load_config
 from avgen_policy.stages import StageClock, stages_for
 from avgen_policy.trainer import Trainer
+from avgen_sim import machine
 from avgen_sim.cli import tool
 from avgen_sim.config import ConfigError
 from avgen_sim.episodes import scene_ids
@@ -131,6 +133,39 @@ def _worker(
         Path(out).write_text(json.dumps(result))
 
 
+def _run_group(configs: list[str], nproc: int, args: argparse.Namespace) -> dict:
+    """Time ``configs`` with ``nproc`` data-parallel processes each; their rows by name."""
+    if nproc == 1:
+        return {
+            name: _measure(name, args.preset, args.warmup, args.updates, breakdown=args.breakdown, weights=args.weights)
+            for name in configs
+        }
+    import torch.multiprocessing as mp
+
+    from avgen_policy.trainer import _free_port
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    with tempfile.TemporaryDirectory() as tmp:
+        result = Path(tmp) / "result.json"
+        mp.spawn(
+            _worker,
+            args=(
+                nproc,
+                _free_port(),
+                configs,
+                args.preset,
+                args.warmup,
+                args.updates,
+                str(result),
+                args.breakdown,
+                args.weights,
+            ),
+            nprocs=nproc,
+            join=True,
+        )
+        return json.loads(result.read_text())
+
+
 @tool
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ros2 run avgen_policy benchmark", description=__doc__)
@@ -149,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--updates", type=int, default=5, help="timed updates (default 5)")
     p.add_argument(
-        "--nproc", type=int, help="data-parallel processes, as train --nproc (default: the presets' train.nproc)"
+        "--nproc", type=int, help="data-parallel processes, as train --nproc (default: each preset's train.nproc)"
     )
     p.add_argument(
         "--no-breakdown",
@@ -168,11 +203,8 @@ def main(argv: list[str] | None = None) -> int:
         raise ConfigError("--nproc and --updates must be at least 1, --warmup at least 0")
     # a wrong name fails here, before any process starts
     nprocs = {name: load_config(name, args.preset).train.nproc for name in args.configs}
-    if args.nproc is None:
-        if len(set(nprocs.values())) > 1:
-            used = ", ".join(f"{n} {k}" for n, k in nprocs.items())
-            raise ConfigError(f"the configs run different numbers of processes ({used}); choose one with --nproc")
-        args.nproc = next(iter(nprocs.values()))
+    if args.nproc is not None:
+        nprocs = dict.fromkeys(args.configs, args.nproc)
     if args.weights:  # a wrong or unfitting checkpoint fails here too
         from avgen_policy.builders import build_policy
 
@@ -180,36 +212,9 @@ def main(argv: list[str] | None = None) -> int:
             cfg = load_config(name, args.preset)
             start_weights(build_policy(cfg), cfg, args.weights)
     out: dict = {"preset": args.preset, "cpus": os.cpu_count()}
-    if args.nproc == 1:
-        for name in args.configs:
-            out[name] = _measure(
-                name, args.preset, args.warmup, args.updates, breakdown=args.breakdown, weights=args.weights
-            )
-    else:
-        import torch.multiprocessing as mp
-
-        from avgen_policy.trainer import _free_port
-
-        os.environ.setdefault("OMP_NUM_THREADS", "1")
-        with tempfile.TemporaryDirectory() as tmp:
-            result = Path(tmp) / "result.json"
-            mp.spawn(
-                _worker,
-                args=(
-                    args.nproc,
-                    _free_port(),
-                    args.configs,
-                    args.preset,
-                    args.warmup,
-                    args.updates,
-                    str(result),
-                    args.breakdown,
-                    args.weights,
-                ),
-                nprocs=args.nproc,
-                join=True,
-            )
-            out.update(json.loads(result.read_text()))
+    for nproc in sorted(set(nprocs.values())):  # each config as its preset runs it, unless --nproc says
+        out.update(_run_group([n for n in args.configs if nprocs[n] == nproc], nproc, args))
+    out["machine"] = machine.describe()  # speeds differ 2-3x between machines: a figure names its CPU
     print(json.dumps(out, indent=1))
     return 0
 

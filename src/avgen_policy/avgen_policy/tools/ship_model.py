@@ -16,14 +16,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
 
 from avgen_policy import checkpoint, curves
 from avgen_policy.tools import evaluate as evaluate_tool
+from avgen_sim import machine
 from avgen_sim.cli import tool
-from avgen_sim.config import to_dict
+from avgen_sim.config import flat_values, to_dict
 from avgen_sim.errors import AvgenError
 
 SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -109,6 +111,36 @@ def plateau_text(result: dict | None) -> str:
     return f"{text}; {result['why']}"
 
 
+def departures(config) -> list[str]:
+    """Every setting in which the shipped config departs from its ``paper`` preset (the thesis'
+    sizes and recipe), as ``key: thesis value -> this value``; the run's bookkeeping (``train.*``,
+    the name) is left out."""
+    from avgen_policy.config import load_config
+
+    try:
+        paper = flat_values(load_config(config.name, "paper"))
+    except Exception:  # a config file that is gone or changed: the card says so instead of failing
+        return ["(the paper preset of this config could not be loaded to compare)"]
+    ours = flat_values(config)
+    return [
+        f"{key}: {paper[key]!r} -> {ours[key]!r}"
+        for key in sorted(ours)
+        if key in paper and ours[key] != paper[key] and not key.startswith("train.") and key != "name"
+    ]
+
+
+def imitation_text(cfg: dict) -> str:
+    im = cfg.get("imitation") or {}
+    if not im.get("updates"):
+        return "- imitation: none (pure PPO, as the thesis)"
+    span = im.get("beta_updates") or im["updates"]
+    return (
+        f"- imitation (DAgger on the geodesic waypoint oracle, `avgen_policy.imitation`): the first {im['updates']} "
+        f"updates; the oracle acts with probability beta, {im['beta_start']:g} -> {im['beta_end']:g} over {span} "
+        "updates; PPO from then on"
+    )
+
+
 def markdown(card: dict) -> str:
     p, cfg = card["provenance"], card["config"]
     lines = [
@@ -138,10 +170,12 @@ def markdown(card: dict) -> str:
         f"- reward: success {cfg['env']['success_reward']}, {cfg['env']['distance_reward_scale']} per metre, slack "
         f"{cfg['env']['slack_reward']}, wrong STOP {cfg['env']['wrong_stop_reward']} - "
         f"{cfg['env']['wrong_stop_distance_scale']} per metre left",
+        imitation_text(cfg),
         f"- PPO: {cfg['ppo']['num_envs']} envs x {cfg['ppo']['num_steps']} steps per update and process, "
         f"{p.get('processes', 1)} process(es) (DD-PPO), "
         f"{cfg['ppo']['epochs']} epochs x {cfg['ppo']['minibatches']} minibatches, lr {cfg['ppo']['lr']:g} and "
-        f"clip {cfg['ppo']['clip']:g} (linear decay over {cfg['ppo']['updates']} updates), entropy "
+        f"clip {cfg['ppo']['clip']:g} (linear decay over {cfg['ppo']['updates']} updates"
+        f"{', floor ' + format(cfg['ppo'].get('lr_floor', 0.0), 'g') if cfg['ppo'].get('lr_floor') else ''}), entropy "
         f"{cfg['ppo']['entropy_coef']:g}, GAE gamma {cfg['ppo']['gamma']:g} and lambda {cfg['ppo']['gae_lambda']:g}",
         "",
         "| split | episodes | SR % | SPL % | SNA % | distance to goal m |",
@@ -157,9 +191,26 @@ def markdown(card: dict) -> str:
             f"| {split} | {m['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} | "
             f"{cell('distance_to_goal', 1.0, 2)} |"
         )
-    lines += ["", "95 % intervals: Wilson for SR, bootstrap for the others.", "", "Reproduce:", "", "```bash"]
+    lines += ["", "95 % intervals: Wilson for SR, bootstrap for the others."]
+    if card.get("departures"):
+        lines += ["", "Departures from the thesis (the config's `paper` preset -> this model):", ""]
+        lines += [f"- `{d}`" for d in card["departures"]]
+    if card.get("curves"):
+        lines += ["", f"Learning curves against decisions and wall time: `{card['curves']}`."]
+    lines += ["", "Reproduce:", "", "```bash"]
     lines += card["commands"] + ["```", ""]
     return "\n".join(lines)
+
+
+def draw_curves(run: Path, out: Path) -> str | None:
+    """Learning curves PNG beside the card: against decisions (left) and wall time (right)."""
+    try:
+        log = curves.load_run(run)
+    except curves.RunLogError:
+        return None
+    curves.draw([log], out.with_name(out.stem + "_decisions.png"), x_axis="decisions")
+    curves.draw([log], out.with_name(out.stem + "_minutes.png"), x_axis="minutes")
+    return f"{out.stem}_decisions.png, {out.stem}_minutes.png"
 
 
 @tool
@@ -217,13 +268,15 @@ def main(argv: list[str] | None = None) -> int:
         "preset": preset,
         "file": model_path.name,
         "provenance": payload["provenance"],
-        "training_machine": "2-core CPU development machine, no GPU",
+        "training_machine": f"{machine.cpu_model()}, {os.cpu_count()} cores, no GPU (the machine that shipped it)",
+        "curves": draw_curves(args.run, args.out / f"{args.name}_learning_curves.png"),
         "last_train_row": last_row(args.run / "train.csv"),
         "last_val_row": last_row(args.run / "val.csv"),
         "validation": all_rows(args.run / "val.csv"),
         "plateau": run_plateau(args.run),
         "evaluation": evaluation,
         "config": to_dict(config),
+        "departures": departures(config),
         "commands": [
             *train_commands(args.run, config.name, preset, payload["provenance"]["seed"]),
             f"ros2 run avgen_policy ship_model --run {args.run} --name {args.name} --episodes {args.episodes}"
