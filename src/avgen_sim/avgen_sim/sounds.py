@@ -29,7 +29,7 @@ SAMPLE_RATE = 16000
 CLIP_SECONDS = 1.0
 TARGET_RMS = 0.1  # -20 dBFS
 PEAK_LIMIT = 0.99
-AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg")
+AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".oga")  # .oga: Ogg audio, as the freedesktop sound theme ships it
 
 
 @dataclass(frozen=True)

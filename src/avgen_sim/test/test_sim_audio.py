@@ -205,13 +205,14 @@ def test_sound_folder_loader(tmp_path):
     soundfile.write(tmp_path / "a.wav", 0.3 * rng.standard_normal((44100, 2)), 44100)  # stereo, 44.1 kHz
     soundfile.write(tmp_path / "sub" / "b.flac", 0.5 * rng.standard_normal(16000), 8000)  # 2 s at 8 kHz
     soundfile.write(tmp_path / "c.ogg", 0.2 * rng.standard_normal(16000), 16000)
+    soundfile.write(tmp_path / "d.oga", 0.2 * rng.standard_normal(16000), 16000, format="OGG")  # freedesktop's
     soundfile.write(tmp_path / "silent.wav", np.zeros(16000), 16000)
     (tmp_path / "broken.wav").write_bytes(b"RIFF....WAVEfmt nonsense")
     (tmp_path / "notes.txt").write_text("not audio")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         clips = sounds.load_sound_folder(tmp_path)
-    assert sorted(clips) == ["a", "c", "sub/b"]
+    assert sorted(clips) == ["a", "c", "d", "sub/b"]
     assert len(clips["a"]) == FS and len(clips["sub/b"]) == 2 * FS  # resampled to 16 kHz
     assert all(
         np.sqrt(np.mean(c.astype(np.float64) ** 2)) == pytest.approx(sounds.TARGET_RMS, rel=1e-3)
