@@ -129,6 +129,11 @@ def departures(config) -> list[str]:
     ]
 
 
+def imitated(cfg: dict, updates: int) -> int:
+    """How many of the first ``updates`` updates imitated the oracle."""
+    return min(int((cfg.get("imitation") or {}).get("updates", 0)), int(updates))
+
+
 def imitation_text(cfg: dict) -> str:
     im = cfg.get("imitation") or {}
     if not im.get("updates"):
@@ -149,7 +154,8 @@ def markdown(card: dict) -> str:
         f"{card['agent']} trained with the `{card['preset']}` preset of `{cfg['name']}`, seed {p['seed']}, "
         f"on this repository at git {p['git'] or '(unknown)'}.",
         "",
-        f"- training: {p['update']} PPO updates, {p['decisions']:,} decisions, {p['episodes']:,} episodes"
+        f"- training: {p['update']} updates ({imitated(cfg, p['update'])} of them imitation), {p['decisions']:,} "
+        f"decisions, {p['episodes']:,} episodes"
         + (f" (of {p.get('episodes_of', 'process 0')})" if p.get("processes", 1) > 1 else "")
         + ", "
         f"{p['wall_time_s'] / 60:.1f} min wall ({card['training_machine']})",
@@ -163,6 +169,12 @@ def markdown(card: dict) -> str:
             or "none"
         ),
         f"- plateau test of the training reward (`learning_curves`): {plateau_text(card.get('plateau'))}"
+        + (
+            " (while imitating, the training reward is that of rollouts the oracle drives with probability beta: "
+            "it falls as beta does, so this test says little about learning there)"
+            if imitated(cfg, p["update"])
+            else ""
+        )
         + (f" (the reward of the episodes of {p.get('metrics_of', 'process 0')})" if p.get("processes", 1) > 1 else ""),
         f"- network: hidden {cfg['model']['hidden']}, map {cfg['model']['map_size']} x {cfg['model']['map_size']}; "
         f"AFSO {'on' if cfg['afso']['enabled'] else 'off'}, mix-up {'on' if cfg['augment']['mixup'] else 'off'}, "
