@@ -114,7 +114,7 @@ def test_imitation_updates_learn_the_oracle_then_ppo_takes_over(tmp_path: Path):
         "av_wan",
         "cpu",
         {
-            "ppo": {"num_envs": 2, "num_steps": 16, "updates": 14, "lr": 1e-3, "minibatches": 1},
+            "ppo": {"num_envs": 2, "num_steps": 8, "updates": 14, "lr": 1e-3, "minibatches": 1},
             "imitation": {"updates": 12, "beta_start": 1.0, "beta_end": 0.5, "beta_updates": 6, "replay": 3},
             "model": {"hidden": 32},
             "train": {"val_every": 10**6, "val_episodes": 2, "checkpoint_every": 50, "nproc": 1},

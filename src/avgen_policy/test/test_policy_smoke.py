@@ -54,7 +54,7 @@ CLOSER = 1.5  # [m] the trained agent ends at least this much closer to the goal
 EVAL_REPEATS = 10  # 4 episodes x 10, actions sampled: 40 episodes per agent
 
 
-def learning_margins(run: Path, episodes, library) -> tuple[float, float]:
+def learning_margins(run: Path, episodes, library, repeats: int = EVAL_REPEATS) -> tuple[float, float]:
     """(training reward gain, metres closer to the goal than the initial weights) of a run."""
     rows = list(csv.DictReader((run / "train.csv").read_text().splitlines()))
     reward = [float(r["reward"]) for r in rows]
@@ -63,22 +63,20 @@ def learning_margins(run: Path, episodes, library) -> tuple[float, float]:
     def distance(ckpt: Path) -> float:
         with pytest.MonkeyPatch.context() as m:  # sampled actions: 40 different episodes, not 4 repeated
             m.setattr(evaluation, "Agent", functools.partial(Agent, deterministic=False))
-            rows, _, _ = evaluation.evaluate(
-                str(ckpt), episodes * EVAL_REPEATS, num_envs=4, library=library, progress=False
-            )
+            rows, _, _ = evaluation.evaluate(str(ckpt), episodes * repeats, num_envs=4, library=library, progress=False)
         return float(np.mean([r["distance_to_goal"] for r in rows]))
 
     return gain, distance(run / "init.pt") - distance(run / "last.pt")
 
 
-def smoke_config(lr: float = 1e-3):
+def smoke_config(lr: float = 1e-3, steps: int = 16):
     return load_config(
         "av_gen",
         "cpu",
         {
             "ppo": {
                 "num_envs": 4,
-                "num_steps": 16,
+                "num_steps": steps,
                 "updates": UPDATES,
                 "lr": lr,
                 "entropy_coef": 0.01,
@@ -129,7 +127,7 @@ def test_smoke_checks_fail_when_nothing_is_learned(easy_episodes, tmp_path: Path
     so the smoke test fails on a broken trainer instead of passing by luck."""
     library, episodes = easy_episodes
     short = [replace(e, max_steps=100) for e in episodes]  # a frozen policy walks to the step limit: keep it short
-    run = train(smoke_config(lr=0.0), tmp_path / "frozen", short, updates=20)
-    gain, closer = learning_margins(run, short, library)
+    run = train(smoke_config(lr=0.0, steps=8), tmp_path / "frozen", short, updates=20)
+    gain, closer = learning_margins(run, short, library, repeats=2)  # equal weights: any number of episodes shows it
     assert closer == 0.0  # the very same weights: the same sampled episodes
     assert gain < REWARD_GAIN, gain
