@@ -232,6 +232,8 @@ class Trainer:
             ended: list[dict] = []
             imitate = cfg.imitation.active(self.ppo.update_count)
             beta = cfg.imitation.beta(self.ppo.update_count) if imitate else 0.0
+            if not imitate and getattr(self.env, "oracle_labels", False):
+                self.env.oracle_labels = False  # PPO from here on: no labels to compute per decision
             for _ in range(T):
                 actions, log_probs, values = self.agent.act(obs)
                 if imitate:  # DAgger: the oracle acts with probability beta
