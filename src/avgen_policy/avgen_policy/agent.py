@@ -10,14 +10,12 @@ import numpy as np
 import torch
 from torch.distributions import Categorical
 
-from avgen_policy.networks import RecurrentPolicy
+from avgen_policy.networks import TRAINING_KEYS, RecurrentPolicy
 
 
 def to_tensors(obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-    """The policy's inputs: everything but AFSO's alternative audio and the oracle's labels."""
-    return {
-        k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in obs.items() if k not in ("alt_spectrogram", "oracle")
-    }
+    """The policy's inputs: everything but what only training has (:data:`TRAINING_KEYS`)."""
+    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in obs.items() if k not in TRAINING_KEYS}
 
 
 class Agent:

@@ -93,6 +93,7 @@ def build_env(
             autoreset,
             config.env.depth_cache,
             oracle_labels=training and config.imitation.updates > 0,
+            goal_labels=training and config.model.goal_head,
         )
     return WaypointEnv(
         library,
@@ -104,4 +105,5 @@ def build_env(
         alternatives,
         autoreset,
         oracle_labels=training and config.imitation.updates > 0,
+        goal_labels=training and config.model.goal_head,
     )

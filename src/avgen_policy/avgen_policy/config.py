@@ -82,6 +82,8 @@ class AgentConfig:
     train: LoopConfig = field(default_factory=LoopConfig)
 
     def __post_init__(self) -> None:
+        if self.ppo.goal_coef > 0 and not self.model.goal_head:
+            raise ValueError("ppo.goal_coef > 0 needs model.goal_head: true (the head it trains)")
         if self.afso.enabled and self.agent != "av_gen":
             raise ValueError("afso.enabled needs agent av_gen (the projection head lives there)")
         if self.env.map_crop // self.env.map_pool != self.model.map_size:

@@ -24,6 +24,10 @@ NUM_WAYPOINTS = 81
 STOP_INDEX = 40
 NUM_ACTIONS = 4
 MASKED = -1e9
+GOAL_DIMS = 3  # cos bearing, sin bearing, log(1 + distance [m])
+# Observation keys that only training has (AFSO's alternative audio, the oracle's labels, the goal
+# head's target): never a policy input.
+TRAINING_KEYS = ("alt_spectrogram", "oracle", "goal")
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,10 @@ class ModelConfig:
     depth_max: float = 10.0
     stop_bias: float = -1.5  # initial logit offset of STOP: an untrained agent explores before it stops
     spectrogram_scale: float = 10.0  # log1p|STFT| of our sounds has std ~0.1: scaled to ~unit inputs
+    # An auxiliary head on the GRU state that predicts where the goal is (cos, sin of its bearing and
+    # log(1 + metres), :meth:`BatchedNavEnv.goal_vectors`): a dense, supervised signal at every step
+    # that makes the memory localise the sound over steps (cpu recipe; the thesis has none).
+    goal_head: bool = False
 
 
 def _conv_out(size: int, kernel: int, stride: int) -> int:
@@ -115,6 +123,7 @@ class RecurrentPolicy(nn.Module):
             self.actor.bias[self.stop_action] = cfg.stop_bias
         nn.init.orthogonal_(self.critic.weight)
         nn.init.zeros_(self.critic.bias)
+        self.goal = nn.Linear(cfg.hidden, GOAL_DIMS) if cfg.goal_head else None
 
     def initial_state(self, batch: int) -> torch.Tensor:
         return torch.zeros(1, batch, self.config.hidden)
@@ -133,8 +142,11 @@ class RecurrentPolicy(nn.Module):
         h = out.squeeze(0)
         return self.mask_logits(self.actor(h), obs), self.critic(h).squeeze(-1), state, audio
 
-    def forward_sequence(self, obs: dict[str, torch.Tensor], state: torch.Tensor, masks: torch.Tensor):
-        """A rollout: obs (T, B, ...), initial state (1, B, H), masks (T, B)."""
+    def forward_sequence(
+        self, obs: dict[str, torch.Tensor], state: torch.Tensor, masks: torch.Tensor, with_goal: bool = False
+    ):
+        """A rollout: obs (T, B, ...), initial state (1, B, H), masks (T, B). Returns logits,
+        values, audio features, and with ``with_goal`` the goal head's predictions (T, B, 3)."""
         t, b = masks.shape
         flat = {k: v.reshape(t * b, *v.shape[2:]) for k, v in obs.items()}
         x, audio = self.encode(flat)
@@ -150,7 +162,12 @@ class RecurrentPolicy(nn.Module):
             outs.append(out)
         h = torch.cat(outs, dim=0).view(t * b, -1)
         logits = self.mask_logits(self.actor(h), flat)
-        return logits.view(t, b, -1), self.critic(h).view(t, b), audio.view(t, b, -1)
+        out = (logits.view(t, b, -1), self.critic(h).view(t, b), audio.view(t, b, -1))
+        if with_goal:
+            if self.goal is None:
+                raise ValueError("this policy has no goal head (model.goal_head is false)")
+            return (*out, self.goal(h).view(t, b, GOAL_DIMS))
+        return out
 
 
 class AVNav(RecurrentPolicy):

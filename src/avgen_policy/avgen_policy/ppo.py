@@ -21,7 +21,7 @@ from torch.distributions import Categorical
 
 from avgen_policy.afso import AFSOConfig, info_nce, sample_indices
 from avgen_policy.imitation import imitation_loss
-from avgen_policy.networks import RecurrentPolicy, prepare_spectrogram
+from avgen_policy.networks import TRAINING_KEYS, RecurrentPolicy, prepare_spectrogram
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,7 @@ class PPOConfig:
     updates: int = 10000
     linear_decay: bool = True
     lr_floor: float = 0.0  # the decay stops at this share of lr and clip (0: down to 0, as ss_baselines)
+    goal_coef: float = 0.0  # weight of the goal head's loss (needs model.goal_head; the thesis has none)
     clipped_value_loss: bool = True
     normalize_advantages: bool = True
 
@@ -134,6 +135,16 @@ def ppo_losses(
     return policy_loss, value_loss
 
 
+def goal_head_loss(prediction: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(loss, mean bearing error in degrees) of the goal head: squared error on (cos, sin, log
+    distance), and how far the predicted bearing is off, the figure a user reads."""
+    loss = ((prediction - target) ** 2).sum(dim=-1).mean()
+    with torch.no_grad():
+        err = torch.atan2(prediction[..., 1], prediction[..., 0]) - torch.atan2(target[..., 1], target[..., 0])
+        err = torch.rad2deg(torch.atan2(torch.sin(err), torch.cos(err)).abs()).mean()
+    return loss, err
+
+
 def _distributed() -> bool:
     return dist.is_available() and dist.is_initialized()
 
@@ -155,14 +166,15 @@ class _TrainForward(nn.Module):
         super().__init__()
         self.policy = policy
 
-    def forward(self, obs, state, masks, afso_index=None, alt=None):
-        logits, values, audio = self.policy.forward_sequence(obs, state, masks)
+    def forward(self, obs, state, masks, afso_index=None, alt=None, with_goal=False):
+        logits, values, audio, *goal = self.policy.forward_sequence(obs, state, masks, with_goal=with_goal)
+        goal = goal[0] if goal else None
         if afso_index is None:
-            return logits, values, None, None
+            return logits, values, None, None, goal
         flat = audio.reshape(-1, audio.shape[-1])[afso_index]
         alt_features = self.policy.audio(prepare_spectrogram(alt, self.policy.config.spectrogram_scale))
         head = getattr(self.policy, "project", lambda z: z)
-        return logits, values, head(flat), head(alt_features)
+        return logits, values, head(flat), head(alt_features), goal
 
 
 class PPO:
@@ -207,8 +219,13 @@ class PPO:
             mean, std = _global_mean_std(adv_t)
             adv_t = (adv_t - mean) / (std + 1e-5)
         T, E = rollout.T, rollout.E
-        obs = {k: torch.from_numpy(v[:T]) for k, v in rollout.obs.items() if k not in ("alt_spectrogram", "oracle")}
+        obs = {k: torch.from_numpy(v[:T]) for k, v in rollout.obs.items() if k not in TRAINING_KEYS}
         teacher = torch.from_numpy(rollout.obs["oracle"][:T]) if imitate else None
+        goal_target = None
+        if cfg.goal_coef > 0:
+            if "goal" not in rollout.obs:
+                raise ValueError("ppo.goal_coef > 0 needs the goal head's targets (obs 'goal'): set model.goal_head")
+            goal_target = torch.from_numpy(rollout.obs["goal"][:T])
         alt_all = torch.from_numpy(rollout.obs["alt_spectrogram"][:T]) if "alt_spectrogram" in rollout.obs else None
         actions = torch.from_numpy(rollout.actions)
         old_log_probs = torch.from_numpy(rollout.log_probs)
@@ -224,6 +241,8 @@ class PPO:
             "clip_fraction": 0.0,
             "stop_prob": 0.0,
             "imitation_accuracy": 0.0,
+            "goal_loss": 0.0,
+            "goal_bearing_error": 0.0,
         }
         per_mb = E // cfg.minibatches
         n = 0
@@ -238,8 +257,8 @@ class PPO:
                         T * len(envs), self.afso.batch, self.afso.batch_sampling, self.generator
                     )
                     alt = alt_all[:, envs].reshape(T * len(envs), *alt_all.shape[2:])[afso_index]
-                logits, values, z, z_alt = self.forward(
-                    mb_obs, rollout.state0[:, envs], masks[:, envs], afso_index, alt
+                logits, values, z, z_alt, goal = self.forward(
+                    mb_obs, rollout.state0[:, envs], masks[:, envs], afso_index, alt, goal_target is not None
                 )
                 dist_ = Categorical(logits=logits)
                 new_log_probs = dist_.log_prob(actions[:, envs])
@@ -262,6 +281,11 @@ class PPO:
                 if z is not None:
                     afso_loss = info_nce(z, z_alt, self.afso.temperature)
                     loss = loss + self.afso.weight * afso_loss
+                if goal is not None:
+                    goal_loss, bearing_error = goal_head_loss(goal, goal_target[:, envs])
+                    loss = loss + cfg.goal_coef * goal_loss
+                    stats["goal_loss"] += float(goal_loss.detach())
+                    stats["goal_bearing_error"] += float(bearing_error)
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)

@@ -62,6 +62,8 @@ TRAIN_FIELDS = [
     "imitation_accuracy",
     "replay_accuracy",
     "beta",
+    "goal_loss",
+    "goal_bearing_error",
 ]
 VAL_FIELDS = ["update", "decisions", "elapsed_s", "episodes", "spl", "sr", "sna", "distance_to_goal"]
 

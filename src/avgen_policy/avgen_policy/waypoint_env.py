@@ -120,9 +120,11 @@ class WaypointEnv:
         alternatives: bool = False,
         autoreset: bool = True,
         oracle_labels: bool = False,
+        goal_labels: bool = False,
     ) -> None:
         self.config = cfg = config or WaypointEnvConfig()
         self.oracle_labels = oracle_labels  # observations carry "oracle": the oracle's choices (imitation)
+        self.goal_labels = goal_labels  # observations carry "goal": the goal head's target
         if cfg.map_crop % cfg.map_pool:
             raise ValueError(f"map_crop {cfg.map_crop} must be a multiple of map_pool {cfg.map_pool}")
         self.audio = AugmentedAudio(audio or AudioRenderer(), augmenter)
@@ -188,6 +190,8 @@ class WaypointEnv:
         obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic, "navigable": navigable}
         if self.oracle_labels:
             obs["oracle"] = self.oracle_targets()
+        if self.goal_labels:
+            obs["goal"] = self.core.goal_vectors()
         if self.alternatives:
             obs["alt_spectrogram"] = np.stack(
                 [
@@ -325,10 +329,12 @@ class LowLevelEnv:
         autoreset: bool = True,
         depth_cache: int = 8192,
         oracle_labels: bool = False,
+        goal_labels: bool = False,
     ) -> None:
         self.audio = AugmentedAudio(audio or AudioRenderer(), augmenter)
         self.alternatives = alternatives
         self.oracle_labels = oracle_labels  # observations carry "oracle": the shortest-path actions (imitation)
+        self.goal_labels = goal_labels  # observations carry "goal": the goal head's target
         self.core = BatchedNavEnv(
             library,
             episodes,
@@ -348,6 +354,8 @@ class LowLevelEnv:
         obs = {"depth": obs["depth"], "spectrogram": obs["spectrogram"]}
         if self.oracle_labels:
             obs["oracle"] = self.core.oracle_action_sets()
+        if self.goal_labels:
+            obs["goal"] = self.core.goal_vectors()
         if self.alternatives:
             pose = self.core.map_pose()
             obs["alt_spectrogram"] = np.stack(

@@ -359,6 +359,17 @@ class BatchedNavEnv:
             ]
         )
 
+    def goal_vectors(self) -> np.ndarray:
+        """(E, 3) float32: where each env's goal is from the agent, in its own frame (REP-103:
+        x ahead, y left) as (cos bearing, sin bearing, log(1 + metres)), straight-line. Privileged:
+        the training target of the auxiliary goal head, never an observation."""
+        pose = self.map_pose()
+        goal = np.array([self.resolved[e].episode.goal for e in range(self.num_envs)], dtype=np.float64)
+        d = goal - pose[:, :2]
+        bearing = np.arctan2(d[:, 1], d[:, 0]) - pose[:, 2]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        return np.column_stack([np.cos(bearing), np.sin(bearing), np.log1p(dist)]).astype(np.float32)
+
     @property
     def depth_cache_stats(self) -> dict[str, int]:
         return {"hits": self._depth.hits, "misses": self._depth.misses, "capacity": self._depth.capacity}
