@@ -1,6 +1,10 @@
 # AV-GeN: every target does its own set-up on a fresh machine (`make setup` is idempotent).
 SHELL := /bin/bash
 RUN := tools/run
+# Test workers (pytest-xdist): one per core of the 2-core machines this targets. Each test file runs
+# whole on one worker (module fixtures are built once); TEST_WORKERS=0 runs in this process.
+TEST_WORKERS ?= 2
+PYTEST := $(RUN) python -m pytest $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
 
 .PHONY: help setup build test test-slow demo benchmark lint format clean
 
@@ -19,11 +23,11 @@ lint: setup ## ruff over the whole tree
 format: setup ## apply ruff's formatter and safe fixes
 	@$(RUN) ruff check --fix --quiet . ; $(RUN) ruff format --quiet .
 
-test: lint ## lint + the whole fast pytest suite against the built workspace
-	@$(RUN) python -m pytest
+test: lint ## lint + the whole fast pytest suite against the built workspace, on TEST_WORKERS (2) workers
+	@$(PYTEST)
 
 test-slow: setup ## the slow tests only (long training and benchmark checks)
-	@$(RUN) python -m pytest --run-slow -m slow
+	@$(PYTEST) --run-slow -m slow
 
 demo: setup ## the five-node ROS stack on 5 test episodes with unheard sounds (shipped av_gen); pictures in runs/demo
 	@$(RUN) ros2 run avgen_bringup stack --episodes 5 --split test_unheard --checkpoint av_gen --out runs/demo

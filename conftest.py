@@ -1,8 +1,8 @@
 """Test-session set-up shared by every package's tests.
 
-- Isolation: this pytest process and every ROS process it starts use a ROS_DOMAIN_ID of their
-  own (derived from the pid) and discovery limited to localhost, so concurrent runs never see
-  each other's topics.
+- Isolation: this pytest process (each pytest-xdist worker: ``make test`` runs two) and every
+  ROS process it starts use a ROS_DOMAIN_ID of their own and discovery limited to localhost, so
+  concurrent runs and workers never see each other's topics.
 - The header names the machine (CPU, cores, NumPy / torch and their BLAS), so that a failure on
   a new machine is read against it.
 - Slow tests (training, long benchmarks) are marked ``slow`` and skipped unless ``--run-slow``
@@ -12,14 +12,28 @@
 from __future__ import annotations
 
 import os
+import zlib
 
 import pytest
 
 
+def _domain_id() -> int:
+    """Fast DDS on Linux accepts 0..232; stay in 1..101 (the portable range), avoid 0 (default).
+    The workers of one ``pytest -n N`` run share a run id: they take N consecutive ids, so two
+    workers of a run never meet; a plain run derives its id from the pid."""
+    worker, count = os.environ.get("PYTEST_XDIST_WORKER"), os.environ.get("PYTEST_XDIST_WORKER_COUNT")
+    if worker and count:
+        n = int(count)
+        if n > 100:
+            raise pytest.UsageError(f"at most 100 pytest-xdist workers have a ROS_DOMAIN_ID each, not {n}")
+        slot = zlib.crc32(os.environ.get("PYTEST_XDIST_TESTRUNUID", str(os.getppid())).encode()) % (100 // n)
+        return 1 + slot * n + int(worker.removeprefix("gw"))
+    return 1 + os.getpid() % 101
+
+
 def _isolate_ros() -> None:
     if "AVGEN_TEST_DOMAIN_FIXED" not in os.environ:
-        # Fast DDS on Linux accepts 0..232; stay in 1..101 (the portable range), avoid 0 (default).
-        os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 101)
+        os.environ["ROS_DOMAIN_ID"] = str(_domain_id())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
 
@@ -31,7 +45,14 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--run-slow", action="store_true", help="also run tests marked slow")
 
 
+# The longest files of ``make test`` (the smoke training is about a third of the whole): they start
+# first, so that the two workers finish together instead of one running them at the end alone.
+LONGEST_FIRST = ("test_policy_smoke.py", "test_stack.py", "test_sim_episodes.py", "test_replay.py")
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
     if config.getoption("--run-slow"):
         return
     skip = pytest.mark.skip(reason="slow: run with --run-slow (make test-slow)")
@@ -45,7 +66,10 @@ def pytest_report_header(config: pytest.Config) -> list[str]:
     read against it."""
     from avgen_sim import machine
 
+    workers = getattr(config.option, "numprocesses", None)
     return [
         f"machine: {machine.summary()}",
-        f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (isolated, localhost discovery)",
+        f"ROS_DOMAIN_ID: one per worker ({workers} workers, consecutive ids), localhost discovery"
+        if workers
+        else f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (isolated, localhost discovery)",
     ]
