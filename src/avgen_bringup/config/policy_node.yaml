@@ -6,5 +6,6 @@ policy_node:
     checkpoint: av_gen
     seed: 0
     threads: 1
+    device: cpu  # where the network runs: cpu, cuda, cuda:N or auto
     frame_id: odom
     sample_rate: 16000

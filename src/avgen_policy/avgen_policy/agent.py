@@ -13,9 +13,13 @@ from torch.distributions import Categorical
 from avgen_policy.networks import TRAINING_KEYS, RecurrentPolicy
 
 
-def to_tensors(obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-    """The policy's inputs: everything but what only training has (:data:`TRAINING_KEYS`)."""
-    return {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in obs.items() if k not in TRAINING_KEYS}
+def to_tensors(obs: dict[str, np.ndarray], device: torch.device | None = None) -> dict[str, torch.Tensor]:
+    """The policy's inputs (on ``device``): everything but what only training has (:data:`TRAINING_KEYS`)."""
+    return {k: torch.from_numpy(np.ascontiguousarray(v)).to(device) for k, v in obs.items() if k not in TRAINING_KEYS}
+
+
+def device_of(policy: torch.nn.Module) -> torch.device:
+    return next(policy.parameters()).device
 
 
 class Agent:
@@ -26,23 +30,24 @@ class Agent:
         self.reset(num_envs)
 
     def reset(self, num_envs: int) -> None:
-        self.state = self.policy.initial_state(num_envs)
-        self.masks = torch.zeros(num_envs)  # the first step of every env starts an episode
+        self.device = device_of(self.policy)
+        self.state = self.policy.initial_state(num_envs).to(self.device)
+        self.masks = torch.zeros(num_envs, device=self.device)  # the first step of every env starts an episode
 
     def episode_ended(self, done: np.ndarray) -> None:
         """Mark envs whose episode ended: their state is cleared at the next step."""
-        self.masks = torch.from_numpy(1.0 - np.asarray(done, dtype=np.float32))
+        self.masks = torch.from_numpy(1.0 - np.asarray(done, dtype=np.float32)).to(self.device)
 
     @torch.no_grad()
     def act(self, obs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Actions, their log-probabilities and the values for a batch of observations."""
-        logits, values, self.state, _ = self.policy(to_tensors(obs), self.state, self.masks)
+        logits, values, self.state, _ = self.policy(to_tensors(obs, self.device), self.state, self.masks)
         self.masks = torch.ones_like(self.masks)
         dist = Categorical(logits=logits)
         if self.deterministic:
             actions = logits.argmax(dim=-1)
-        else:
-            u = torch.rand(logits.shape[0], generator=self.generator)
+        else:  # the draws come from a CPU generator: the same actions on any device
+            u = torch.rand(logits.shape[0], generator=self.generator).to(self.device)
             cdf = dist.probs.cumsum(dim=-1)
             actions = (u[:, None] > cdf).sum(dim=-1).clamp_max(logits.shape[-1] - 1)
-        return actions.numpy(), dist.log_prob(actions).numpy(), values.numpy()
+        return actions.cpu().numpy(), dist.log_prob(actions).cpu().numpy(), values.cpu().numpy()

@@ -134,16 +134,19 @@ def load(spec: str | Path, expect_agent: str | None = None) -> tuple[dict, Agent
     return data, config
 
 
-def load_policy(spec: str | Path, expect_agent: str | None = None):
-    """(policy in eval mode, config, checkpoint dict) - the model state checked against the
-    architecture the config describes."""
+def load_policy(spec: str | Path, expect_agent: str | None = None, device: str = "cpu"):
+    """(policy in eval mode on ``device``, config, checkpoint dict) - the model state checked
+    against the architecture the config describes. Weights load on the CPU first, so a checkpoint
+    written on a GPU loads anywhere."""
     from avgen_policy.builders import build_policy
+    from avgen_policy.devices import resolve_device
 
+    target = resolve_device(device)
     data, config = load(spec, expect_agent)
     policy = build_policy(config)
     load_weights(policy, data, resolve_model(str(spec)), f"an {config.agent} of this config")
     policy.eval()
-    return policy, config, data
+    return policy.to(target), config, data
 
 
 def load_weights(policy, data: dict, path: str | Path, what: str) -> None:

@@ -14,6 +14,7 @@ from typing import Literal
 
 from avgen_policy.afso import AFSOConfig
 from avgen_policy.augment import AugmentConfig
+from avgen_policy.devices import check_spec
 from avgen_policy.imitation import ImitationConfig
 from avgen_policy.networks import ModelConfig
 from avgen_policy.ppo import PPOConfig
@@ -63,10 +64,14 @@ class LoopConfig:
     # Data-parallel processes (DD-PPO), each stepping ppo.num_envs envs: a preset sized for a machine says
     # how many of its cores one run uses; ``train --nproc N`` overrides it.
     nproc: int = 1
+    # Where the network runs (the simulation stays on the CPU): auto (this process's GPU where CUDA is
+    # available, else the CPU), cpu, cuda or cuda:N. :mod:`avgen_policy.devices`.
+    device: str = "auto"
 
     def __post_init__(self) -> None:
         if self.nproc < 1:
             raise ValueError(f"nproc must be at least 1, got {self.nproc}")
+        check_spec(self.device)
 
 
 @dataclass(frozen=True)

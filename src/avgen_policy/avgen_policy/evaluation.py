@@ -142,9 +142,11 @@ def evaluate(
     progress: bool = True,
     config: AgentConfig | None = None,
     policy=None,
+    device: str = "cpu",
 ) -> tuple[list[dict], dict, str]:
     """Per-episode rows, trajectories (node ids per episode) and the agent kind of ``spec``:
-    a checkpoint file, a shipped model name, ``random`` or ``oracle``."""
+    a checkpoint file, a shipped model name, ``random`` or ``oracle``. A loaded checkpoint's
+    network runs on ``device`` (a given ``policy`` stays where it is)."""
     if not episodes:
         raise ValueError("no episodes to evaluate")
     if spec in ("random", "oracle"):
@@ -156,7 +158,7 @@ def evaluate(
 
         config = config or load_config("av_wan", "cpu")
     elif policy is None:
-        policy, config, _ = load_policy(spec)
+        policy, config, _ = load_policy(spec, device=device)
     library = library or build_library(config)
     n = min(num_envs, len(episodes))
     env = build_env(config, library, list(episodes), n, seed=seed, training=False, bank=bank, autoreset=False)

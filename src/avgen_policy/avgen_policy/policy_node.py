@@ -17,7 +17,8 @@ its start (nothing of the new episode that arrived early is lost). Without /avge
 robot, a bag without it) it decides as soon as the sensor data of the stamp are in.
 
 ``checkpoint`` is a file or a shipped model name (``av_nav``, ``av_wan``, ``av_gen``); it is
-loaded with ``torch.load(weights_only=True)``.
+loaded with ``torch.load(weights_only=True)``. ``device`` (cpu, cuda, cuda:N or auto) is where the network
+runs.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ class PolicyNode(Node):
         self.frame_id = self.declare_parameter("frame_id", "odom").value
         self.sample_rate = int(self.declare_parameter("sample_rate", 16000).value)
         torch.set_num_threads(int(self.declare_parameter("threads", 1).value))
-        self.runner = PolicyRunner(checkpoint, seed)
+        device = self.declare_parameter("device", "cpu").value  # cpu | cuda | cuda:N | auto
+        self.runner = PolicyRunner(checkpoint, seed, device)
         self.streams: dict[str, dict[float, object]] = {
             "audio": {},
             "odom": {},

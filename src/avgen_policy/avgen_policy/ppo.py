@@ -150,7 +150,8 @@ def _distributed() -> bool:
 
 
 def _global_mean_std(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    stats = torch.tensor([x.sum().item(), (x * x).sum().item(), float(x.numel())], dtype=torch.float64)
+    values = [x.sum().item(), (x * x).sum().item(), float(x.numel())]
+    stats = torch.tensor(values, dtype=torch.float64, device=x.device)  # NCCL reduces CUDA tensors only
     if _distributed():
         dist.all_reduce(stats)
     mean = stats[0] / stats[2]
@@ -185,7 +186,12 @@ class PPO:
         self.afso = afso if afso is not None and afso.enabled else None
         self.optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr, eps=config.adam_eps)
         forward = _TrainForward(policy)
-        self.forward = nn.parallel.DistributedDataParallel(forward) if _distributed() else forward
+        self.device = next(policy.parameters()).device
+        if _distributed():  # one device per process: CUDA gets its index, the CPU none
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self.forward = nn.parallel.DistributedDataParallel(forward, device_ids=ids)
+        else:
+            self.forward = forward
         self.generator = torch.Generator().manual_seed(seed)
         self.update_count = 0
 
@@ -214,24 +220,27 @@ class PPO:
         for group in self.optimizer.param_groups:
             group["lr"] = lr
         adv, returns = gae(rollout.rewards, rollout.values, rollout.dones, cfg.gamma, cfg.gae_lambda)
-        adv_t = torch.from_numpy(adv)
+        dev = self.device
+        adv_t = torch.from_numpy(adv).to(dev)
         if cfg.normalize_advantages:
             mean, std = _global_mean_std(adv_t)
             adv_t = (adv_t - mean) / (std + 1e-5)
         T, E = rollout.T, rollout.E
-        obs = {k: torch.from_numpy(v[:T]) for k, v in rollout.obs.items() if k not in TRAINING_KEYS}
-        teacher = torch.from_numpy(rollout.obs["oracle"][:T]) if imitate else None
+        obs = {k: torch.from_numpy(v[:T]).to(dev) for k, v in rollout.obs.items() if k not in TRAINING_KEYS}
+        teacher = torch.from_numpy(rollout.obs["oracle"][:T]).to(dev) if imitate else None
         goal_target = None
         if cfg.goal_coef > 0:
             if "goal" not in rollout.obs:
                 raise ValueError("ppo.goal_coef > 0 needs the goal head's targets (obs 'goal'): set model.goal_head")
-            goal_target = torch.from_numpy(rollout.obs["goal"][:T])
-        alt_all = torch.from_numpy(rollout.obs["alt_spectrogram"][:T]) if "alt_spectrogram" in rollout.obs else None
-        actions = torch.from_numpy(rollout.actions)
-        old_log_probs = torch.from_numpy(rollout.log_probs)
-        old_values = torch.from_numpy(rollout.values[:T])
-        returns_t = torch.from_numpy(returns)
-        masks = torch.from_numpy(rollout.masks[:T])
+            goal_target = torch.from_numpy(rollout.obs["goal"][:T]).to(dev)
+        alt_all = rollout.obs.get("alt_spectrogram")
+        alt_all = torch.from_numpy(alt_all[:T]).to(dev) if alt_all is not None else None
+        actions = torch.from_numpy(rollout.actions).to(dev)
+        old_log_probs = torch.from_numpy(rollout.log_probs).to(dev)
+        old_values = torch.from_numpy(rollout.values[:T]).to(dev)
+        returns_t = torch.from_numpy(returns).to(dev)
+        masks = torch.from_numpy(rollout.masks[:T]).to(dev)
+        state0 = rollout.state0.to(dev)
         stats = {
             "policy_loss": 0.0,
             "value_loss": 0.0,
@@ -258,7 +267,7 @@ class PPO:
                     )
                     alt = alt_all[:, envs].reshape(T * len(envs), *alt_all.shape[2:])[afso_index]
                 logits, values, z, z_alt, goal = self.forward(
-                    mb_obs, rollout.state0[:, envs], masks[:, envs], afso_index, alt, goal_target is not None
+                    mb_obs, state0[:, envs], masks[:, envs], afso_index, alt, goal_target is not None
                 )
                 dist_ = Categorical(logits=logits)
                 new_log_probs = dist_.log_prob(actions[:, envs])

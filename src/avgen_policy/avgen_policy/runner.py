@@ -30,8 +30,8 @@ class Decision:
 
 
 class PolicyRunner:
-    def __init__(self, checkpoint: str, seed: int = 0) -> None:
-        self.policy, self.config, _ = load_policy(checkpoint)
+    def __init__(self, checkpoint: str, seed: int = 0, device: str = "cpu") -> None:
+        self.policy, self.config, _ = load_policy(checkpoint, device=device)
         self.kind = self.config.agent
         self.waypoints = self.kind != "av_nav"
         self.agent = Agent(self.policy, 1, deterministic=self.waypoints, seed=seed)

@@ -18,6 +18,7 @@ its own environments, gradients are averaged by DistributedDataParallel over
 from __future__ import annotations
 
 import csv
+import datetime
 import os
 import random
 import socket
@@ -34,11 +35,13 @@ from avgen_policy import checkpoint
 from avgen_policy.agent import Agent, to_tensors
 from avgen_policy.builders import build_env, build_library, build_policy, training_sampler
 from avgen_policy.config import AgentConfig
+from avgen_policy.devices import backend_for, local_rank, resolve_device
 from avgen_policy.evaluation import evaluate
 from avgen_policy.imitation import mix_actions
 from avgen_policy.ppo import PPO, Rollout
 from avgen_sim.config import flat_values
 from avgen_sim.episodes import load_split
+from avgen_sim.errors import AvgenError
 
 TRAIN_FIELDS = [
     "update",
@@ -104,7 +107,8 @@ class Trainer:
         self.sampler = training_sampler(config, self.library, worker_seed)
         # ``episodes``: a fixed list to cycle through instead of sampled ones (smoke tests, studies)
         self.env = build_env(config, self.library, episodes or self.sampler, config.ppo.num_envs, seed=worker_seed)
-        self.policy = build_policy(config)
+        self.device = resolve_device(config.train.device)
+        self.policy = build_policy(config).to(self.device)
         self.ppo = PPO(self.policy, config.ppo, config.afso, seed=worker_seed)
         self.agent = Agent(self.policy, config.ppo.num_envs, deterministic=False, seed=worker_seed)
         self.mix_rng = np.random.default_rng(worker_seed + 29)  # DAgger's oracle-or-policy draws
@@ -253,8 +257,8 @@ class Trainer:
             self.episodes_done += len(ended)
             masks = rollout.masks[T].copy()
             with torch.no_grad():
-                _, last_values, _, _ = self.policy(to_tensors(obs), self.agent.state, self.agent.masks)
-            rollout.values[T] = last_values.numpy()
+                _, last_values, _, _ = self.policy(to_tensors(obs, self.device), self.agent.state, self.agent.masks)
+            rollout.values[T] = last_values.cpu().numpy()
             stats = self.ppo.update(rollout, imitate=imitate)
             stats["beta"] = beta
             if imitate and cfg.imitation.replay:
@@ -266,7 +270,7 @@ class Trainer:
             rate = T * E * self.world / max(time.monotonic() - t0, 1e-9)
             out_of_time = cfg.train.max_minutes > 0 and self.elapsed > 60 * cfg.train.max_minutes
             if self.world > 1:  # every process stops after the same update, or one waits for the others forever
-                flag = torch.tensor([int(out_of_time)])
+                flag = torch.tensor([int(out_of_time)], device=self.device)
                 dist.all_reduce(flag, op=dist.ReduceOp.MAX)
                 out_of_time = bool(flag.item())
             n = self.ppo.update_count
@@ -394,6 +398,26 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+# A collective that waits longer than this for a peer fails instead of hanging (a rank that died
+# without closing its sockets, a machine that went away). Validation is the longest a rank waits.
+COLLECTIVE_TIMEOUT_S = 600
+
+
+def _init_group(config: AgentConfig, rank: int, world: int, init_method: str) -> torch.device:
+    """Join the process group on the backend the device needs; CUDA processes take their GPU."""
+    device = resolve_device(config.train.device, rank_on_machine=local_rank() if "LOCAL_RANK" in os.environ else rank)
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
+    dist.init_process_group(
+        backend_for(device),
+        init_method=init_method,
+        rank=rank,
+        world_size=world,
+        timeout=datetime.timedelta(seconds=COLLECTIVE_TIMEOUT_S),
+    )
+    return device
+
+
 def _worker(
     rank: int,
     world: int,
@@ -404,11 +428,98 @@ def _worker(
     resume: bool,
     max_updates: int | None,
 ) -> None:
-    backend = "nccl" if torch.cuda.is_available() else "gloo"
-    dist.init_process_group(backend, init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
+    os.environ["LOCAL_RANK"] = str(rank)  # --nproc: one machine, so the rank is the local rank (GPU index)
+    _init_group(config, rank, world, f"tcp://127.0.0.1:{port}")
     try:
         Trainer(config, out_dir, seed, resume, rank, world, max_updates=max_updates).run()
         dist.barrier()  # rank 0 writes the last checkpoint: the group outlives every process's last collective
+    finally:
+        dist.destroy_process_group()
+
+
+def lost_peer(exc: BaseException) -> bool:
+    """Whether ``exc`` is a collective failing because another rank is gone (gloo raises plain
+    RuntimeErrors naming its transport; NCCL and the store raise DistErrors)."""
+    text = str(exc)
+    return isinstance(exc, dist.DistError) or ("gloo" in text and ("closed by peer" in text or "Connection" in text))
+
+
+def torchrun_world() -> tuple[int, int] | None:
+    """(rank, world size) when this process was started by torchrun (or another launcher that sets
+    torch.distributed's environment), else None."""
+    keys = ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT")
+    present = [k for k in keys if k in os.environ]
+    if not present:
+        return None
+    if len(present) < len(keys):
+        missing = ", ".join(k for k in keys if k not in os.environ)
+        raise checkpoint.CheckpointError(
+            f"torch.distributed's environment is incomplete ({missing} not set); start the run with torchrun"
+            " or unset RANK / WORLD_SIZE / LOCAL_RANK / MASTER_ADDR / MASTER_PORT"
+        )
+    try:
+        rank, world = int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"])
+    except ValueError:
+        raise checkpoint.CheckpointError("RANK and WORLD_SIZE must be integers") from None
+    return rank, world
+
+
+def run_under_torchrun(
+    config: AgentConfig,
+    out_dir: str | Path,
+    seed: int,
+    resume: bool,
+    max_updates: int | None,
+    command: str,
+    progress: bool = True,
+) -> dict:
+    """This process's rank of a run whose processes torchrun started (on one machine or many).
+    Every rank must run the same command: the config, folder, seed and resume flag are compared
+    first and a rank that differs is named. Rank 0 checks the run folder, holds its lock and
+    writes logs and checkpoints, as with ``--nproc``."""
+    rank, world = torchrun_world()
+    _init_group(config, rank, world, "env://")
+    try:
+        mine = {"config": flat_values(config), "out": str(out_dir), "seed": seed, "resume": resume}
+        everyone: list = [None] * world
+        dist.all_gather_object(everyone, mine)
+        for r, theirs in enumerate(everyone):
+            if theirs != mine:
+                key = next((k for k in mine if theirs[k] != mine[k]), "config")
+                if key == "config":
+                    key = next(k for k in mine["config"] if theirs["config"].get(k) != mine["config"][k])
+                raise checkpoint.CheckpointError(
+                    f"rank {r} of {world} runs another training than rank {rank} ({key} differs);"
+                    " start every rank with the same command"
+                )
+        problem: list = [None]
+        lock = RunLock(out_dir)
+        if rank == 0:
+            try:
+                check_run_folder(config, out_dir, resume)
+                lock.__enter__()
+                with open(Path(out_dir) / "command.txt", "a") as f:
+                    f.write(command + "\n")
+            except AvgenError as exc:
+                problem = [str(exc)]
+        dist.broadcast_object_list(problem, src=0)  # a refused folder stops every rank, not only rank 0
+        if problem[0] is not None:
+            raise checkpoint.CheckpointError(problem[0] if rank == 0 else f"rank 0 refused the run: {problem[0]}")
+        try:
+            trainer = Trainer(config, out_dir, seed, resume, rank, world, progress=progress, max_updates=max_updates)
+            stats = trainer.run()
+            dist.barrier()
+        except RuntimeError as exc:  # a peer died or went away: say so instead of a gloo traceback
+            if not lost_peer(exc):
+                raise
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:300]
+            raise checkpoint.CheckpointError(
+                f"rank {rank} of {world} lost the process group ({first}); the run stopped at update"
+                f" {trainer.ppo.update_count}: restart every rank with --resume to continue from last.pt"
+            ) from None
+        finally:
+            lock.__exit__(None, None, None)
+        return stats
     finally:
         dist.destroy_process_group()
 

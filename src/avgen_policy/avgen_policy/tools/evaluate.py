@@ -22,6 +22,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from avgen_policy.checkpoint import load_policy
+from avgen_policy.devices import resolve_device
 from avgen_policy.evaluation import REFERENCE_AGENTS, draw_trajectories, evaluate, markdown_table, report, with_sounds
 from avgen_sim import sounds
 from avgen_sim.cli import tool
@@ -33,12 +34,12 @@ from avgen_sim.world import SceneLibrary
 
 
 def _slice(args: tuple) -> tuple[list[dict], dict]:
-    spec, episodes, envs, folder, seed = args
+    spec, episodes, envs, folder, seed, device = args
     import torch
 
     torch.set_num_threads(1)
     bank = SoundBank(folder=folder) if folder else None
-    rows, traj, _ = evaluate(spec, episodes, num_envs=envs, bank=bank, seed=seed, progress=False)
+    rows, traj, _ = evaluate(spec, episodes, num_envs=envs, bank=bank, seed=seed, progress=False, device=device)
     return rows, traj
 
 
@@ -61,7 +62,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--envs", type=int, default=8, help="parallel environments per process (default 8)")
     p.add_argument("--nproc", type=int, default=1, help="processes, each evaluating a slice of the episodes")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--device",
+        default="cpu",
+        help="where the network runs: cpu (default), cuda, cuda:N or auto (the simulation stays on the CPU)",
+    )
     args = p.parse_args(argv)
+    resolve_device(args.device)  # a device this machine lacks: one line, before any work
 
     agent = args.checkpoint
     config = None
@@ -90,10 +97,11 @@ def main(argv: list[str] | None = None) -> int:
     nproc = max(1, min(args.nproc, len(episodes)))
     chunks = [episodes[i::nproc] for i in range(nproc)]
     if nproc == 1:
-        results = [_slice((agent, episodes, args.envs, folder, args.seed))]
+        results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device))]
     else:
         with get_context("spawn").Pool(nproc) as pool:
-            results = pool.map(_slice, [(agent, c, args.envs, folder, args.seed + i) for i, c in enumerate(chunks)])
+            jobs = [(agent, c, args.envs, folder, args.seed + i, args.device) for i, c in enumerate(chunks)]
+            results = pool.map(_slice, jobs)
             pool.close()  # let the workers exit on their own: terminate() leaks their semaphores (a warning)
             pool.join()
     rows_by_id, trajectories = {}, {}

@@ -6,8 +6,13 @@ Examples:
   ros2 run avgen_policy train --config av_gen --preset cpu --out runs/av_gen --resume
   ros2 run avgen_policy train --config av_wan --nproc 2 --seed 3 --out runs/av_wan_s3
   ros2 run avgen_policy train --list
+  ros2 run avgen_policy train --config av_gen --preset paper --set train.device=cuda
+  torchrun --nnodes 2 --nproc-per-node 4 --rdzv-backend c10d --rdzv-endpoint HOST:29400 \
+      $(ros2 pkg prefix avgen_policy)/lib/avgen_policy/train --config av_gen --preset paper --out runs/big
 
 Writes train.csv / val.csv, TensorBoard events (tb/), last.pt and best.pt into --out.
+Under torchrun (its RANK / WORLD_SIZE / MASTER_ADDR environment) every process joins torchrun's
+group instead of spawning --nproc processes; rank 0 writes the run folder. docs/training_at_scale.md.
 """
 
 from __future__ import annotations
@@ -21,7 +26,8 @@ from pathlib import Path
 import yaml
 
 from avgen_policy.config import available, load_config
-from avgen_policy.trainer import RunLock, check_run_folder, train
+from avgen_policy.devices import resolve_device
+from avgen_policy.trainer import RunLock, check_run_folder, run_under_torchrun, torchrun_world, train
 from avgen_sim.cli import tool
 from avgen_sim.config import ConfigError, to_dict
 
@@ -86,22 +92,37 @@ def main(argv: list[str] | None = None) -> int:
         for name in available():
             print(name)
         return 0
+    launched = torchrun_world()
+    if launched is not None and args.nproc is not None:
+        raise ConfigError("--nproc spawns processes itself: under torchrun give --nproc-per-node to torchrun instead")
     # --nproc N is train.nproc=N: part of the config, so a --resume with another process count is refused
-    sets = args.set + ([f"train.nproc={args.nproc}"] if args.nproc is not None else [])
+    # (under torchrun the world size is, for the same reason)
+    nproc = launched[1] if launched is not None else args.nproc
+    sets = args.set + ([f"train.nproc={nproc}"] if nproc is not None else [])
     config = load_config(args.config, args.preset, parse_set(sets))
     if args.print_config:
         print(json.dumps(to_dict(config), indent=1))
         return 0
+    resolve_device(config.train.device)  # a device this machine lacks: one line, before anything is written
     seed = config.train.seed if args.seed is None else args.seed
     out = args.out or f"runs/{config.name}_{args.preset}_s{seed}"
+    command = ["ros2", "run", "avgen_policy", "train", *(sys.argv[1:] if argv is None else argv)]
+    if launched is not None:
+        stats = run_under_torchrun(config, out, seed, args.resume, args.max_updates, "torchrun " + shlex.join(command))
+        if launched[0] == 0:
+            print(_summary(out, stats))
+        return 0
     check_run_folder(config, out, args.resume)  # before anything is written
     with RunLock(out):  # another training in this folder: fail before touching command.txt
-        command = ["ros2", "run", "avgen_policy", "train", *(sys.argv[1:] if argv is None else argv)]
         with open(Path(out) / "command.txt", "a") as f:  # how the run was started (and resumed): cards cite it
             f.write(shlex.join(command) + "\n")
         stats = train(config, out, seed=seed, resume=args.resume, max_updates=args.max_updates)
-    print(json.dumps({"out": out, **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in stats.items()}}))
+    print(_summary(out, stats))
     return 0
+
+
+def _summary(out: str, stats: dict) -> str:
+    return json.dumps({"out": out, **{k: (round(v, 4) if isinstance(v, float) else v) for k, v in stats.items()}})
 
 
 if __name__ == "__main__":
