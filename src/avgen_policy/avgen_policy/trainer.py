@@ -13,6 +13,8 @@ the same reason. A resumed run keeps the CSV columns it was started with.
 ``--nproc N`` runs N processes of decentralised data-parallel PPO (DD-PPO): each process steps
 its own environments, gradients are averaged by DistributedDataParallel over
 ``torch.distributed`` (gloo on CPU, NCCL on GPUs); process 0 logs, validates and checkpoints.
+Started by torchrun instead (:func:`run_under_torchrun`), every process joins torchrun's group:
+the same run across machines (docs/training_at_scale.md).
 """
 
 from __future__ import annotations
