@@ -1,7 +1,9 @@
 """Evaluating agents on fixed episodes: learned checkpoints, and the reference agents every
 table needs: random actions; ``oracle``, following the true shortest path action by action; and
 ``waypoint_oracle``, AV-WaN's pipeline (maps, navigability mask, planner) driven by the geodesic
-waypoint oracle (:meth:`WaypointEnv.oracle_targets`), the ceiling of a waypoint policy.
+waypoint oracle (:meth:`WaypointEnv.oracle_targets`), the ceiling of a waypoint policy; and
+``goal_greedy``, the same pipeline walking to the waypoint nearest the true goal in a straight
+line (the ceiling of an agent that localises the sound and then walks toward it).
 
 AV-WaN and AV-GeN act deterministically (argmax over the masked waypoints), AV-NAV samples, as
 SoundSpaces evaluates. Episodes run in parallel environments; an environment that finishes takes
@@ -15,11 +17,12 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from avgen_policy.agent import Agent
 from avgen_policy.builders import build_env, build_library
-from avgen_policy.checkpoint import load_policy
+from avgen_policy.checkpoint import CheckpointError, load_policy
 from avgen_policy.config import AgentConfig
 from avgen_policy.stats import summarise
 from avgen_sim.env import BatchedNavEnv, EnvConfig
@@ -27,7 +30,7 @@ from avgen_sim.episodes import Episode
 from avgen_sim.sounds import SoundBank
 from avgen_sim.world import SceneLibrary
 
-REFERENCE_AGENTS = ("random", "oracle", "waypoint_oracle")
+REFERENCE_AGENTS = ("random", "oracle", "waypoint_oracle", "goal_greedy")
 
 
 def _row(ep: Episode, metrics: dict, decisions: int, actions: Sequence[int] = ()) -> dict:
@@ -112,7 +115,9 @@ def _loop(
     return [rows[i] for i in range(len(episodes))], trajectories
 
 
-def _run_waypoint_oracle(env, episodes: list[Episode], progress: bool):
+def _run_waypoint_reference(env, episodes: list[Episode], progress: bool, kind: str):
+    """``waypoint_oracle`` (the waypoints geodesically nearest the goal) or ``goal_greedy`` (the
+    waypoint nearest the true goal in a straight line) through the agent's own maps and planner."""
     fresh = set()  # envs whose navigability masks are not yet computed (a step computes them)
 
     def reset_one(e: int, ep: Episode) -> None:
@@ -123,13 +128,13 @@ def _run_waypoint_oracle(env, episodes: list[Episode], progress: bool):
         if fresh:
             env.observe()
             fresh.clear()
-        return env.oracle_waypoints()
+        return env.oracle_waypoints() if kind == "waypoint_oracle" else env.goal_greedy_waypoints()
 
     def step(actions, active):
         _, _, done, info = env.step(actions, active)
         return done, info
 
-    return _loop(env, episodes, choose, progress, reset_one, step, "waypoint_oracle")
+    return _loop(env, episodes, choose, progress, reset_one, step, kind)
 
 
 def evaluate(
@@ -143,17 +148,21 @@ def evaluate(
     config: AgentConfig | None = None,
     policy=None,
     device: str = "cpu",
+    goal_greedy: bool = False,
 ) -> tuple[list[dict], dict, str]:
     """Per-episode rows, trajectories (node ids per episode) and the agent kind of ``spec``:
     a checkpoint file, a shipped model name, ``random`` or ``oracle``. A loaded checkpoint's
-    network runs on ``device`` (a given ``policy`` stays where it is)."""
+    network runs on ``device`` (a given ``policy`` stays where it is). ``goal_greedy``: a waypoint
+    agent with a goal head walks toward where its head says the sound is
+    (:meth:`WaypointEnv.goal_greedy_waypoints`) instead of following its actor: how well the
+    network localises the sound, apart from how it chooses."""
     if not episodes:
         raise ValueError("no episodes to evaluate")
     if spec in ("random", "oracle"):
         library = library or SceneLibrary()
         rows, traj = _run_reference(spec, episodes, library, num_envs, seed, progress)
         return rows, traj, spec
-    if spec == "waypoint_oracle":
+    if spec in ("waypoint_oracle", "goal_greedy"):
         from avgen_policy.config import load_config  # the cpu preset's maps and planner; no network
 
         config = config or load_config("av_wan", "cpu")
@@ -163,7 +172,11 @@ def evaluate(
     n = min(num_envs, len(episodes))
     env = build_env(config, library, list(episodes), n, seed=seed, training=False, bank=bank, autoreset=False)
     if policy is None:
-        return (*_run_waypoint_oracle(env, list(episodes), progress), spec)
+        return (*_run_waypoint_reference(env, list(episodes), progress, spec), spec)
+    if goal_greedy and (config.agent == "av_nav" or getattr(policy, "goal", None) is None):
+        raise CheckpointError(
+            f"{spec}: goal-greedy evaluation needs a waypoint agent with a goal head (model.goal_head)"
+        )
     agent = Agent(policy, n, deterministic=config.agent != "av_nav", seed=seed)
     state = {"obs": None}
 
@@ -180,6 +193,10 @@ def evaluate(
         if state["obs"] is None:
             state["obs"] = env.observe()
         actions, _, _ = agent.act(state["obs"])
+        if goal_greedy:
+            with torch.no_grad():
+                predicted = policy.goal(agent.state[0]).cpu().numpy()
+            return env.goal_greedy_waypoints(predicted)
         return actions
 
     def step(actions, active):

@@ -29,6 +29,7 @@ from avgen_planner.planner import (
     PlannerConfig,
     WaypointPlanner,
     lattice_mask,
+    waypoint_offset,
     waypoint_position,
 )
 from avgen_policy.augment import SoundAugmenter
@@ -257,6 +258,27 @@ class WaypointEnv:
         if rng is None:
             return targets.argmax(axis=1)
         return np.array([rng.choice(np.flatnonzero(row)) for row in targets], dtype=np.int64)
+
+    def goal_greedy_waypoints(self, goal: np.ndarray | None = None) -> np.ndarray:
+        """(E,) the allowed waypoint nearest in a straight line to where the goal is, or STOP (the
+        centre) when the goal is nearer than any allowed waypoint. ``goal`` (E, 3) is a goal vector
+        as :meth:`BatchedNavEnv.goal_vectors` gives it (default: the true one, a privileged
+        reference agent; a goal head's prediction instead measures how well the network localises
+        the sound). Uses the navigability masks of the last :meth:`observe`."""
+        goal = self.core.goal_vectors() if goal is None else np.asarray(goal, dtype=np.float64)
+        bearing = np.arctan2(goal[:, 1], goal[:, 0])
+        dist = np.expm1(np.clip(goal[:, 2], 0.0, 10.0))
+        target = np.column_stack([dist * np.cos(bearing), dist * np.sin(bearing)])  # (ahead, left) [m]
+        offsets = self.config.planner.grid_size * np.array(
+            [waypoint_offset(i) for i in range(NUM_WAYPOINTS)], dtype=np.float64
+        )
+        cost = np.linalg.norm(offsets[None] - target[:, None], axis=2)
+        for e in range(self.num_envs):
+            lattice = self._lattices[e]
+            allowed = lattice_mask(lattice) if lattice is not None else np.ones(NUM_WAYPOINTS, dtype=bool)
+            allowed[STOP_INDEX] = True
+            cost[e, ~allowed] = np.inf
+        return cost.argmin(axis=1)
 
     # -- one decision -------------------------------------------------------------------------
     def step(self, waypoints: np.ndarray, active: np.ndarray | None = None):

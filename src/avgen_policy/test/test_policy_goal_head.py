@@ -10,8 +10,12 @@ import numpy as np
 import pytest
 import torch
 
+from avgen_policy import checkpoint
 from avgen_policy.agent import to_tensors
+from avgen_policy.builders import build_policy
+from avgen_policy.checkpoint import CheckpointError
 from avgen_policy.config import load_config
+from avgen_policy.evaluation import evaluate
 from avgen_policy.ppo import goal_head_loss
 from avgen_policy.trainer import Trainer
 from avgen_policy.waypoint_env import LowLevelEnv
@@ -80,3 +84,25 @@ def test_trainer_learns_the_goal_head(tmp_path: Path):
     assert len(loss) == 12 and all(np.isfinite(loss))
     assert np.mean(loss[-3:]) < 0.8 * np.mean(loss[:3]), loss  # 1.21 against 1.73 measured
     assert all(0.0 <= float(r["goal_bearing_error"]) <= 180.0 for r in rows)
+
+
+def test_walking_to_the_true_goal_finds_the_sound():
+    """The goal-greedy reference agent: the agent's own maps, mask and planner, walking to the
+    waypoint nearest the true goal. Near the oracle (24 val_unheard episodes: SR 96 %, SPL 0.85),
+    so an agent that localised the sound would find it."""
+    rows, _, kind = evaluate("goal_greedy", load_split("val_unheard")[:4], num_envs=4, progress=False)
+    assert kind == "goal_greedy" and len(rows) == 4
+    assert sum(r["success"] for r in rows) >= 3, rows
+
+
+def test_goal_greedy_follows_the_goal_head_and_needs_one(tmp_path: Path):
+    eps = load_split("val_unheard")[:2]
+    with pytest.raises(CheckpointError, match="needs a waypoint agent with a goal head"):
+        evaluate("av_wan", eps, num_envs=2, progress=False, goal_greedy=True)
+    cfg = load_config("av_wan", "cpu", {"model": {"hidden": 32, "goal_head": True}, "ppo": {"goal_coef": 1.0}})
+    torch.manual_seed(0)
+    checkpoint.save(tmp_path / "goal.pt", checkpoint.model_payload(build_policy(cfg), cfg))
+    greedy, _, _ = evaluate(str(tmp_path / "goal.pt"), eps, num_envs=2, progress=False, goal_greedy=True)
+    actor, _, _ = evaluate(str(tmp_path / "goal.pt"), eps, num_envs=2, progress=False)
+    assert len(greedy) == len(actor) == 2
+    assert [r["actions"] for r in greedy] != [r["actions"] for r in actor]  # another rule chose the waypoints

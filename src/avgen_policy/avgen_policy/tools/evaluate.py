@@ -5,12 +5,17 @@ Examples:
   ros2 run avgen_policy evaluate --checkpoint runs/av_wan/best.pt --split val_unheard --episodes 100 --json v.json
   ros2 run avgen_policy evaluate --checkpoint oracle --split test_heard --json oracle.json
   ros2 run avgen_policy evaluate --checkpoint waypoint_oracle --split test_unheard --episodes 200
+  ros2 run avgen_policy evaluate --checkpoint goal_greedy --split val_unheard --episodes 100
+  ros2 run avgen_policy evaluate --checkpoint runs/av_wan_goal/best.pt --goal-greedy --split val_unheard --episodes 100
   ros2 run avgen_policy evaluate --checkpoint av_gen --sounds ~/my_sounds --split test_unheard --json mine.json
   ros2 run avgen_policy evaluate --checkpoint av_gen --scene ~/maps/office.yaml --episodes 50 --json office.json
 
 --checkpoint is a checkpoint file, a shipped model (av_nav, av_wan, av_gen) or a reference agent
 (random; oracle, the shortest path action by action; waypoint_oracle, AV-WaN's maps and planner
-driven by the geodesic waypoint oracle). Prints a Markdown table; --json writes the summary and per-episode rows (and a
+driven by the geodesic waypoint oracle; goal_greedy, the same pipeline walking to the waypoint
+nearest the true goal in a straight line). --goal-greedy makes a checkpoint with a goal head
+(model.goal_head) walk toward where its head says the sound is, instead of following its actor:
+how well it localises the sound. Prints a Markdown table; --json writes the summary and per-episode rows (and a
 .md table beside it); --pictures K draws the trajectories of the first K episodes.
 """
 
@@ -34,12 +39,14 @@ from avgen_sim.world import SceneLibrary
 
 
 def _slice(args: tuple) -> tuple[list[dict], dict]:
-    spec, episodes, envs, folder, seed, device = args
+    spec, episodes, envs, folder, seed, device, goal_greedy = args
     import torch
 
     torch.set_num_threads(1)
     bank = SoundBank(folder=folder) if folder else None
-    rows, traj, _ = evaluate(spec, episodes, num_envs=envs, bank=bank, seed=seed, progress=False, device=device)
+    rows, traj, _ = evaluate(
+        spec, episodes, num_envs=envs, bank=bank, seed=seed, progress=False, device=device, goal_greedy=goal_greedy
+    )
     return rows, traj
 
 
@@ -49,7 +56,14 @@ def main(argv: list[str] | None = None) -> int:
         prog="ros2 run avgen_policy evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument(
-        "--checkpoint", required=True, help="checkpoint file, shipped model name, random, oracle or waypoint_oracle"
+        "--checkpoint",
+        required=True,
+        help="checkpoint file, shipped model name, random, oracle, waypoint_oracle or goal_greedy",
+    )
+    p.add_argument(
+        "--goal-greedy",
+        action="store_true",
+        help="walk toward the goal head's predicted sound position instead of following the actor",
     )
     p.add_argument("--split", default="test_unheard", choices=sorted(EPISODE_SPLITS), help="benchmark split")
     p.add_argument("--episodes", type=int, help="only the first N episodes")
@@ -74,6 +88,10 @@ def main(argv: list[str] | None = None) -> int:
     config = None
     if agent not in REFERENCE_AGENTS:
         _, config, _ = load_policy(agent)  # fail early and clearly on a bad checkpoint
+    if args.goal_greedy and (config is None or config.agent == "av_nav" or not config.model.goal_head):
+        raise AvgenError(
+            f"--goal-greedy needs an AV-WaN / AV-GeN checkpoint with a goal head (model.goal_head), not {agent}"
+        )
     grid = config.env.grid_size if config is not None else 1.0
     library = SceneLibrary(nav=NavGraphConfig(grid_size=grid))
     _split_scenes, split_sounds, _ = EPISODE_SPLITS[args.split]
@@ -97,10 +115,13 @@ def main(argv: list[str] | None = None) -> int:
     nproc = max(1, min(args.nproc, len(episodes)))
     chunks = [episodes[i::nproc] for i in range(nproc)]
     if nproc == 1:
-        results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device))]
+        results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device, args.goal_greedy))]
     else:
         with get_context("spawn").Pool(nproc) as pool:
-            jobs = [(agent, c, args.envs, folder, args.seed + i, args.device) for i, c in enumerate(chunks)]
+            jobs = [
+                (agent, c, args.envs, folder, args.seed + i, args.device, args.goal_greedy)
+                for i, c in enumerate(chunks)
+            ]
             results = pool.map(_slice, jobs)
             pool.close()  # let the workers exit on their own: terminate() leaks their semaphores (a warning)
             pool.join()
@@ -111,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = [rows_by_id[e.episode_id] for e in episodes]
     kind = config.agent if config is not None else agent
     name = agent if agent in REFERENCE_AGENTS else f"{kind} ({Path(agent).stem})"
+    if args.goal_greedy:
+        name += ", goal-greedy"
     result = report(rows, name, split_label)
     table = markdown_table([result])
     print(table)
