@@ -47,7 +47,13 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 # The longest files of ``make test`` (the smoke training is about a third of the whole): they start
 # first, so that the two workers finish together instead of one running them at the end alone.
-LONGEST_FIRST = ("test_policy_smoke.py", "test_stack.py", "test_sim_episodes.py", "test_replay.py")
+LONGEST_FIRST = (
+    "test_policy_smoke.py",
+    "test_policy_smoke_frozen.py",
+    "test_stack.py",
+    "test_sim_episodes.py",
+    "test_replay.py",
+)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -1,0 +1,104 @@
+"""The smoke training shared by ``test_policy_smoke.py`` and ``test_policy_smoke_frozen.py``
+(two files, so that ``make test``'s two workers run them side by side).
+
+Smoke training: AV-GeN learns something in about two minutes on an easy episode set.
+
+Four fixed short episodes (geodesic <= 6 m) in one training home; a small network; 100 PPO
+updates of 4 envs x 16 decisions with constant learning rate. Asserts what a user relies on when
+they start a real run: the AFSO loss goes down, the trainer writes its logs and checkpoint, and
+the trained agent gets much closer to the sound than the same network before training.
+
+A seeded RL run is reproducible only on one CPU's floating-point path (ATen, oneDNN and BLAS
+pick their kernels by processor), so on another machine this is in effect another seed. The
+checks are therefore margins over many episodes that every run crosses and no unlearned policy
+does, not one run's success count: measured on a Xeon over seeds 0-2 with its own kernels and
+seeds 0 and 3 with AVX2 kernels forced (as an EPYC has), the rolling training reward rose by
+5.7 to 9.4 and the stochastic evaluation ended 3.4 to 4.1 m closer than the initial weights
+(margins 3.0 and 1.5). With the learning rate at 0 both differences are exactly 0
+(``test_smoke_checks_fail_when_nothing_is_learned``).
+"""
+
+from __future__ import annotations
+
+import csv
+import functools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from avgen_policy import evaluation
+from avgen_policy.agent import Agent
+from avgen_policy.config import load_config
+from avgen_policy.trainer import Trainer
+from avgen_sim import sounds
+from avgen_sim.episodes import sample_episode
+from avgen_sim.world import SceneLibrary
+
+UPDATES = 100
+
+
+def make_easy_episodes():
+    library = SceneLibrary()
+    entry = library.get("home-v1-00046")
+    rng = np.random.default_rng(0)
+    episodes = []
+    while len(episodes) < 4:
+        ep = sample_episode(entry, rng, sounds.split_ids("train")[:4], f"easy/{len(episodes)}")
+        if ep.geodesic <= 6.0:
+            episodes.append(ep)
+    return library, episodes
+
+
+REWARD_GAIN = 3.0  # the rolling training reward (50 episodes) rises at least this much
+CLOSER = 1.5  # [m] the trained agent ends at least this much closer to the goal than its initial weights
+EVAL_REPEATS = 10  # 4 episodes x 10, actions sampled: 40 episodes per agent
+
+
+def learning_margins(run: Path, episodes, library, repeats: int = EVAL_REPEATS) -> tuple[float, float]:
+    """(training reward gain, metres closer to the goal than the initial weights) of a run."""
+    rows = list(csv.DictReader((run / "train.csv").read_text().splitlines()))
+    reward = [float(r["reward"]) for r in rows]
+    gain = float(np.nanmean(reward[-10:]) - np.nanmean(reward[:10]))
+
+    def distance(ckpt: Path) -> float:
+        with pytest.MonkeyPatch.context() as m:  # sampled actions: 40 different episodes, not 4 repeated
+            m.setattr(evaluation, "Agent", functools.partial(Agent, deterministic=False))
+            rows, _, _ = evaluation.evaluate(str(ckpt), episodes * repeats, num_envs=4, library=library, progress=False)
+        return float(np.mean([r["distance_to_goal"] for r in rows]))
+
+    return gain, distance(run / "init.pt") - distance(run / "last.pt")
+
+
+def smoke_config(lr: float = 1e-3, steps: int = 16):
+    return load_config(
+        "av_gen",
+        "cpu",
+        {
+            "ppo": {
+                "num_envs": 4,
+                "num_steps": steps,
+                "updates": UPDATES,
+                "lr": lr,
+                "entropy_coef": 0.01,
+                "clip": 0.2,
+                "linear_decay": False,
+            },
+            # the SoundSpaces reward, not the cpu preset's denser one: pinned so that a change of
+            # the preset's reward cannot silently change what this test measures
+            "env": {"distance_reward_scale": 0.25, "wrong_stop_distance_scale": 0.0},
+            "model": {"hidden": 64},
+            "afso": {"batch": 64},
+            "imitation": {"updates": 0},  # pure PPO: what this checks is that PPO learns
+            # validation runs once at the end; it is not what this test checks
+            "train": {"val_every": 10**6, "val_episodes": 4, "checkpoint_every": 50, "seed": 0},
+        },
+    )
+
+
+def train(cfg, out: Path, episodes, updates: int | None = None) -> Path:
+    trainer = Trainer(cfg, out, progress=False, episodes=episodes, max_updates=updates)
+    out.mkdir(parents=True, exist_ok=True)
+    trainer.save("init.pt")  # the initial weights: what "learned nothing" looks like
+    trainer.run()
+    return out
