@@ -106,6 +106,25 @@ def test_two_torchrun_nodes_train_as_nproc_2(tmp_path: Path) -> None:
     assert len(rows) == 3 and rows[0] == (tmp_path / "spawn" / "train.csv").read_text().splitlines()[0]
     assert (tmp_path / "torchrun" / "command.txt").read_text().startswith("torchrun ")
     assert '"out"' in outs[0][0] and '"out"' not in outs[1][0]  # rank 0 alone prints the summary
+    # --resume under torchrun continues the run: one more update, logged once
+    port = _port()
+    nodes = [_node(r, port, tmp_path / "torchrun", "--resume", "--max-updates", "3") for r in (0, 1)]
+    for n in nodes:
+        _, err = n.communicate(timeout=600)
+        assert n.returncode == 0, err[-3000:]
+    rows = (tmp_path / "torchrun" / "train.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "3"]
+    assert checkpoint.load(tmp_path / "torchrun" / "last.pt")[0]["update"] == 3
+
+
+def test_ranks_that_disagree_on_the_config_are_named(tmp_path: Path) -> None:
+    port = _port()
+    nodes = [_node(0, port, tmp_path / "o"), _node(1, port, tmp_path / "o", "--set", "ppo.lr=1e-3")]
+    errs = [n.communicate(timeout=300)[1] for n in nodes]
+    assert all(n.returncode != 0 for n in nodes)
+    assert "rank 1 of 2 runs another training than rank 0 (ppo.lr differs)" in errs[0], errs[0][-3000:]
+    assert "start every rank with the same command" in errs[1], errs[1][-3000:]
+    assert not (tmp_path / "o" / "train.csv").exists()
 
 
 def test_a_killed_rank_stops_the_other_with_a_clear_message(tmp_path: Path) -> None:
