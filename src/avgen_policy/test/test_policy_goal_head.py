@@ -98,7 +98,7 @@ def test_walking_to_the_true_goal_finds_the_sound():
 def test_goal_greedy_follows_the_goal_head_and_needs_one(tmp_path: Path):
     eps = load_split("val_unheard")[:2]
     with pytest.raises(CheckpointError, match="needs a waypoint agent with a goal head"):
-        evaluate("av_wan", eps, num_envs=2, progress=False, goal_greedy=True)
+        evaluate("av_gen", eps, num_envs=2, progress=False, goal_greedy=True)
     cfg = load_config("av_wan", "cpu", {"model": {"hidden": 32, "goal_head": True}, "ppo": {"goal_coef": 1.0}})
     torch.manual_seed(0)
     checkpoint.save(tmp_path / "goal.pt", checkpoint.model_payload(build_policy(cfg), cfg))
