@@ -218,6 +218,21 @@ def test_benchmark_rejects_bad_arguments(args: list[str], needle: str) -> None:
     assert_clear_failure(run("benchmark", *args), needle)
 
 
+def test_benchmark_builds_the_shipped_models_own_heads() -> None:
+    """The shipped av_wan carries the goal head, which the cpu preset leaves off: --weights shipped
+    times that network (and its goal loss) instead of refusing the weights."""
+    from avgen_policy.builders import build_policy
+    from avgen_policy.config import load_config
+    from avgen_policy.tools import benchmark
+
+    overrides = benchmark.weights_overrides("av_wan", "cpu", "shipped")
+    assert overrides["model"]["goal_head"] is True and overrides["ppo"]["goal_coef"] > 0
+    assert load_config("av_wan", "cpu").model.goal_head is False
+    cfg = load_config("av_wan", "cpu", overrides)
+    assert benchmark.start_weights(build_policy(cfg), cfg, "shipped").endswith("models/av_wan.pt")
+    assert benchmark.weights_overrides("av_wan", "cpu", None) == {}
+
+
 def test_benchmark_times_each_config_with_its_presets_process_count(tmp_path: Path, monkeypatch, capsys) -> None:
     """By default each config runs as its preset trains it (configs that disagree are timed in
     groups); --nproc times them all with one count."""

@@ -44,6 +44,18 @@ from avgen_sim.config import ConfigError
 from avgen_sim.episodes import scene_ids
 
 
+def weights_overrides(name: str, preset: str, spec: str | None) -> dict:
+    """Config overrides that give the preset checkpoint ``spec``'s auxiliary goal head and its loss
+    weight: a shipped model may carry the head while the preset leaves it off, and the benchmark
+    then times the training that model had. Everything else (an ablation's missing projection
+    head, another network size) must fit as it is. Empty without ``spec``."""
+    if not spec:
+        return {}
+    agent = load_config(name, preset).agent
+    _, ckpt_cfg = checkpoint.load(checkpoint.resolve_model(agent if spec == "shipped" else spec), expect_agent=agent)
+    return {"model": {"goal_head": ckpt_cfg.model.goal_head}, "ppo": {"goal_coef": ckpt_cfg.ppo.goal_coef}}
+
+
 def start_weights(policy, cfg, spec: str) -> str:
     """Load the weights of checkpoint ``spec`` (``shipped``: the shipped model of the config's agent)
     into ``policy``; returns the checkpoint's path. The benchmark then times the episodes of a
@@ -66,7 +78,8 @@ def _measure(
 ) -> dict:
     import torch.distributed as dist
 
-    cfg = load_config(name, preset, {"train": {"val_every": 10**9, "checkpoint_every": 10**9}})
+    overrides = {"train": {"val_every": 10**9, "checkpoint_every": 10**9}, **weights_overrides(name, preset, weights)}
+    cfg = load_config(name, preset, overrides)
     with tempfile.TemporaryDirectory() as tmp:
         # the trainer's progress bar (process 0, on stderr), one per phase
         trainer = Trainer(cfg, tmp, max_updates=warmup, rank=rank, world=world)
@@ -209,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
         from avgen_policy.builders import build_policy
 
         for name in args.configs:
-            cfg = load_config(name, args.preset)
+            cfg = load_config(name, args.preset, weights_overrides(name, args.preset, args.weights))
             start_weights(build_policy(cfg), cfg, args.weights)
     out: dict = {"preset": args.preset, "cpus": os.cpu_count()}
     for nproc in sorted(set(nprocs.values())):  # each config as its preset runs it, unless --nproc says
