@@ -62,6 +62,7 @@ from typing import Literal
 
 import numpy as np
 
+from avgen_sim import kernels
 from avgen_sim.depth import DepthCamera
 from avgen_sim.geometry import Raster, rasterize
 from avgen_sim.scene import Scene
@@ -255,6 +256,7 @@ class OccupancyMap:
         self.occupied = self.grid[OCCUPIED]  # views: in-place updates keep them in sync
         self.explored = self.grid[EXPLORED]
         self.updates = 0
+        self._marks: np.ndarray | None = None  # the compiled update's per-cell scratch (all 0 between calls)
 
     # -- frames --------------------------------------------------------------------------------
     @property
@@ -304,6 +306,26 @@ class OccupancyMap:
 
     def update(self, depth: np.ndarray, pose: tuple[float, float, float]) -> None:
         """Fuse one depth image (H, W) or (H, W, 1) taken at odometry pose (x, y, yaw)."""
+        if kernels.compiled():
+            image = _check_depth(depth, self.camera)
+            if image.dtype == np.float32:  # what every sensor path delivers; others take the reference
+                px, py, yaw = _check_pose(pose)
+                cfg = self.config
+                if self._marks is None:
+                    self._marks = np.zeros((cfg.global_cells, cfg.global_cells), dtype=np.int8)
+                proj = self.projector
+                _update_kernel(
+                    image, proj.stride, proj._left, proj._down, np.float32(self.camera.sensor_height),
+                    np.float32(proj.max_depth), float(cfg.obstacle_band[0]), float(cfg.obstacle_band[1]),
+                    px, py, np.cos(yaw), np.sin(yaw), cfg.origin[0], cfg.origin[1], cfg.cell_size,
+                    cfg.fusion == "average", self.occupied, self.explored, self._marks,
+                )  # fmt: skip
+                self.updates += 1
+                return
+        self.update_reference(depth, pose)
+
+    def update_reference(self, depth: np.ndarray, pose: tuple[float, float, float]) -> None:
+        """:meth:`update` in NumPy (the reference path)."""
         cfg = self.config
         px, py, yaw = _check_pose(pose)
         lo, hi = cfg.obstacle_band
@@ -416,3 +438,53 @@ def _check_pose(pose: tuple[float, float, float] | np.ndarray) -> tuple[float, f
     if p.shape != (3,) or not np.isfinite(p).all():
         raise ValueError(f"pose must be three finite numbers (x, y, yaw), got {pose!r}")
     return float(p[0]), float(p[1]), float(p[2])
+
+
+# -- compiled kernels -------------------------------------------------------------------------------
+@kernels.jit
+def _update_kernel(
+    depth, stride, left, down, sensor_height, max_depth, lo, hi, px, py, c, s, ox, oy, res, average, occ, exp, marks
+):
+    """OccupancyMap.update_reference per pixel: the same float32 back-projection, the same float64
+    transform and cells, then each cell seen in this image fused once (``marks``: 1 seen, 2 hit)."""
+    n = occ.shape[0]
+    rows, cols = (depth.shape[0] + stride - 1) // stride, (depth.shape[1] + stride - 1) // stride
+    touched = np.empty(rows * cols, dtype=np.int64)
+    count = 0
+    for i in range(rows):
+        for j in range(cols):
+            z = depth[i * stride, j * stride]
+            p = i * cols + j
+            up = sensor_height - z * down[p]
+            if not (np.isfinite(z) and z > 0 and z <= max_depth and up <= hi):
+                continue
+            fwd = np.float64(z)
+            lft = np.float64(z * left[p])
+            col = int(np.floor((px + c * fwd - s * lft - ox) / res))
+            row = int(np.floor((py + s * fwd + c * lft - oy) / res))
+            if row < 0 or row >= n or col < 0 or col >= n:
+                continue
+            if marks[row, col] == 0:
+                touched[count] = row * n + col
+                count += 1
+                marks[row, col] = 1
+            if np.float64(up) >= lo:
+                marks[row, col] = 2
+    for t in range(count):
+        row, col = touched[t] // n, touched[t] % n
+        hit = np.float32(1.0) if marks[row, col] == 2 else np.float32(0.0)
+        marks[row, col] = 0
+        if average:
+            fused = np.float32(0.5) * (occ[row, col] + hit) if exp[row, col] > 0 else hit
+        else:
+            fused = max(occ[row, col], hit)
+        occ[row, col] = np.float32(np.rint(fused * np.float32(100.0))) / np.float32(100.0)
+        exp[row, col] = np.float32(1.0)
+
+
+def warm_up_kernels() -> None:
+    grid = OccupancyMap(OccupancyConfig(global_cells=8), DepthCamera(width=4, height=4))
+    grid.update(np.ones((4, 4), dtype=np.float32), (0.0, 0.0, 0.0))
+
+
+kernels.register_warm_up(__name__, warm_up_kernels)

@@ -67,6 +67,9 @@ class LoopConfig:
     # Where the network runs (the simulation stays on the CPU): auto (this process's GPU where CUDA is
     # available, else the CPU), cpu, cuda or cuda:N. :mod:`avgen_policy.devices`.
     device: str = "auto"
+    # The simulation's kernels (:mod:`avgen_sim.kernels`): auto (the AVGEN_KERNELS environment variable,
+    # compiled where it is unset), compiled (Numba) or reference (the NumPy reference path).
+    kernels: Literal["auto", "compiled", "reference"] = "auto"
 
     def __post_init__(self) -> None:
         if self.nproc < 1:

@@ -41,6 +41,7 @@ from avgen_policy.devices import backend_for, local_rank, resolve_device
 from avgen_policy.evaluation import evaluate
 from avgen_policy.imitation import mix_actions
 from avgen_policy.ppo import PPO, Rollout
+from avgen_sim import kernels
 from avgen_sim.config import flat_values
 from avgen_sim.episodes import load_split
 from avgen_sim.errors import AvgenError
@@ -101,6 +102,7 @@ class Trainer:
         self.progress_label = f"train {config.name}"  # the bar's description (the benchmark names its phases)
         self.max_updates = max_updates
         torch.set_num_threads(config.train.threads)
+        kernels.select(None if config.train.kernels == "auto" else config.train.kernels)
         worker_seed = self.seed + 1000 * rank
         random.seed(worker_seed)
         np.random.seed(worker_seed)

@@ -33,7 +33,7 @@ from avgen_planner.planner import (
     waypoint_position,
 )
 from avgen_policy.augment import SoundAugmenter
-from avgen_sim.audio import AudioRenderer, render, render_steady
+from avgen_sim.audio import AudioRenderer, fft_module, render, render_steady
 from avgen_sim.env import BatchedNavEnv, EnvConfig, RewardConfig
 from avgen_sim.episodes import Episode, EpisodeSampler
 from avgen_sim.features import spectrogram
@@ -100,7 +100,7 @@ class AugmentedAudio:
         source = r._episodes[env].source
         clip = self.augmenter.draw().clip if self.augmenter is not None else r._episodes[env].clip
         if r.onset_mode == "steady" and len(clip) == r.samples_per_step:
-            spectra = (np.fft.rfft(clip.astype(np.float64)), r.folded(entry, source, listener_xy, yaw))
+            spectra = (fft_module().rfft(clip.astype(np.float64)), r.folded(entry, source, listener_xy, yaw))
             return spectrogram(render_steady(clip, None, step, r.samples_per_step, spectra))
         return spectrogram(
             render(clip, r.brir(entry, source, listener_xy, yaw).data, step, r.samples_per_step, r.onset_mode)

@@ -242,18 +242,49 @@ def test_benchmark_times_each_config_with_its_presets_process_count(tmp_path: Pa
     two.write_text("inherits: av_wan\npresets: {cpu: {train: {nproc: 2}}}\n")
     groups = []
 
-    def fake_group(configs, nproc, args):
-        groups.append((configs, nproc))
-        return {name: {"nproc": nproc} for name in configs}
+    def fake_group(configs, nproc, args, kernel_mode):
+        groups.append((configs, nproc, kernel_mode))
+        return {name: {"nproc": nproc, "kernels": kernel_mode} for name in configs}
 
     monkeypatch.setattr(benchmark, "_run_group", fake_group)
-    assert benchmark.main(["--configs", "av_wan", str(two), "av_gen"]) == 0
-    assert groups == [(["av_wan", "av_gen"], 1), ([str(two)], 2)]
+    assert benchmark.main(["--configs", "av_wan", str(two), "av_gen", "--kernels", "compiled"]) == 0
+    assert groups == [(["av_wan", "av_gen"], 1, "compiled"), ([str(two)], 2, "compiled")]
     out = json.loads(capsys.readouterr().out)
-    assert out["av_wan"] == {"nproc": 1} and out[str(two)] == {"nproc": 2} and out["machine"]["cpu"]
+    assert out["av_wan"]["nproc"] == 1 and out[str(two)]["nproc"] == 2 and out["machine"]["cpu"]
     groups.clear()
-    assert benchmark.main(["--configs", "av_wan", str(two), "--nproc", "3"]) == 0
-    assert groups == [(["av_wan", str(two)], 3)]
+    assert benchmark.main(["--configs", "av_wan", str(two), "--nproc", "3", "--kernels", "reference"]) == 0
+    assert groups == [(["av_wan", str(two)], 3, "reference")]
+
+
+def test_benchmark_times_the_reference_path_in_the_same_run(monkeypatch, capsys) -> None:
+    """By default each group is timed on the compiled kernels and then on the reference path, and
+    the row gives both, with the simulation's speed-up and share computed from them."""
+    from avgen_policy.tools import benchmark
+
+    modes = []
+    sim = {"compiled": 5.0, "reference": 25.0}
+
+    def fake_group(configs, nproc, args, kernel_mode):
+        modes.append(kernel_mode)
+        process = sim[kernel_mode] + 15.0  # the network's 15 ms are the same on both paths
+        return {
+            name: {
+                "decisions_per_second": round(1000 / process, 1),
+                "process_ms_per_decision": process,
+                "simulation_ms_per_decision": sim[kernel_mode],
+                "breakdown_ms_per_decision": {"ppo_update": 15.0, "other": sim[kernel_mode]},
+                "kernels": kernel_mode,
+            }
+            for name in configs
+        }
+
+    monkeypatch.setattr(benchmark, "_run_group", fake_group)
+    assert benchmark.main(["--configs", "av_wan"]) == 0
+    assert modes == ["compiled", "reference"]
+    row = json.loads(capsys.readouterr().out)["av_wan"]
+    assert row["kernels"] == "compiled" and row["reference"]["simulation_ms_per_decision"] == 25.0
+    assert row["simulation_speedup"] == 5.0 and row["simulation_share"] == 0.25
+    assert row["decisions_speedup"] == pytest.approx(40 / 20, abs=0.01)
 
 
 def test_set_reads_numbers_as_a_user_writes_them():

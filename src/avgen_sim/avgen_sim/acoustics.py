@@ -39,9 +39,10 @@ from scipy import signal
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from avgen_sim import kernels
 from avgen_sim.errors import SceneError
 from avgen_sim.geometry import Raster, rasterize, ray_box_intervals, segments_blocked
-from avgen_sim.hrtf import SofaHRTF, SphericalHead
+from avgen_sim.hrtf import SofaHRTF, SphericalHead, brir_kernel
 from avgen_sim.scene import FURNITURE, WALL, Scene
 
 BANDS = (125.0, 250.0, 500.0, 1000.0, 2000.0, 4000.0)  # octave bands [Hz]
@@ -544,15 +545,24 @@ class BRIRModel:
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
+        arr = self.arrivals(source_xy, listener_xy)
+        if kernels.compiled() and isinstance(self.acoustics.head, SphericalHead):
+            out = self._brir_compiled(arr, float(yaw))
+        else:
+            out = self._brir_reference(arr, float(yaw))
+        if self.cache_size:
+            self._cache[key] = out
+            if len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
+        return out
+
+    def _brir_layout(self, arr: Arrivals) -> tuple[int, int, np.ndarray | None, int]:
+        """(early part's length, whole length, tail template or None, tail onset sample)."""
         cfg = self.config
         fs = cfg.sample_rate
-        arr = self.arrivals(source_xy, listener_xy)
-        c, s = np.cos(yaw), np.sin(yaw)
-        d = arr.directions
-        head_dirs = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
         max_n = int(cfg.max_seconds * fs)
         first = float(arr.times.min())
-        tail = None
+        tail, onset = None, 0
         if arr.reverb_energy > 0:
             enc = arr.enclosure
             tail = self.acoustics.tail_template(enc)
@@ -561,6 +571,32 @@ class BRIRModel:
         # The early part holds every discrete arrival (plus the filters' decay); the tail follows.
         early_n = min(max_n, int(np.ceil(arr.times.max() * fs)) + 256)
         length = min(max_n, max(early_n, onset + tail.shape[1] if tail is not None else early_n))
+        return early_n, length, tail, onset
+
+    def _brir_compiled(self, arr: Arrivals, yaw: float) -> BRIR:
+        cfg = self.config
+        fs = cfg.sample_rate
+        head = self.acoustics.head
+        early_n, length, tail, onset = self._brir_layout(arr)
+        b, a = head.lowpass(fs)
+        db, da = self.acoustics._diff_lp
+        data = np.empty((2, length), dtype=np.float32)
+        if tail is None:
+            tail = np.zeros((2, 0), dtype=np.float32)
+        brir_kernel(
+            arr.times, arr.amplitudes, np.ascontiguousarray(arr.directions, dtype=np.float64),
+            np.asarray(arr.lowpass, dtype=np.float64), yaw, head.radius / head.speed_of_sound, head.alpha_min,
+            float(np.deg2rad(head.theta_min_deg)), float(fs), b, a, db, da, early_n, tail, onset,
+            float(np.sqrt(arr.reverb_energy)), min(tail.shape[1], max(length - onset, 0), int(0.003 * fs)), data,
+        )  # fmt: skip
+        return BRIR(data, fs, arr)
+
+    def _brir_reference(self, arr: Arrivals, yaw: float) -> BRIR:
+        fs = self.config.sample_rate
+        c, s = np.cos(yaw), np.sin(yaw)
+        d = arr.directions
+        head_dirs = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], d[:, 2]])
+        early_n, length, tail, onset = self._brir_layout(arr)
         data = np.zeros((2, length))
         data[:, :early_n] = self.acoustics.head.render(
             arr.times, arr.amplitudes, head_dirs, early_n, fs, arr.lowpass, self.acoustics._diff_lp
@@ -570,9 +606,4 @@ class BRIRModel:
             fade = min(seg.shape[1], int(0.003 * fs))
             seg[:, :fade] *= np.linspace(0, 1, fade, endpoint=False)[None, :]
             data[:, onset : onset + seg.shape[1]] += seg
-        out = BRIR(data.astype(np.float32), fs, arr)
-        if self.cache_size:
-            self._cache[key] = out
-            if len(self._cache) > self.cache_size:
-                self._cache.popitem(last=False)
-        return out
+        return BRIR(data.astype(np.float32), fs, arr)

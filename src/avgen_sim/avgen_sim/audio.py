@@ -19,8 +19,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.fft
 from scipy import signal
 
+from avgen_sim import kernels
 from avgen_sim.acoustics import BRIR, AcousticConfig, BRIRModel
 from avgen_sim.features import intensity, spectrogram
 from avgen_sim.sounds import SoundBank
@@ -36,7 +38,13 @@ def folded_spectrum(rir: np.ndarray, samples: int) -> np.ndarray:
     for k in range(0, rir.shape[1], samples):
         seg = rir[:, k : k + samples]
         folded[:, : seg.shape[1]] += seg
-    return np.fft.rfft(folded, axis=1)
+    return fft_module().rfft(folded, axis=1)
+
+
+def fft_module():
+    """The FFT of the steady-state render: NumPy's on the reference path; scipy.fft (the same
+    pocketfft algorithm, 2-3 times faster on these 16,000-sample frames) with the compiled kernels."""
+    return scipy.fft if kernels.compiled() else np.fft
 
 
 def render_steady(
@@ -49,8 +57,8 @@ def render_steady(
     if period == samples:
         # Periodic input: the steady-state output is the circular convolution with the RIR
         # folded onto one period.
-        clip_f, rir_f = spectra if spectra is not None else (np.fft.rfft(clip), folded_spectrum(rir, samples))
-        return np.fft.irfft(clip_f[None, :] * rir_f, n=samples, axis=1).astype(np.float32)
+        clip_f, rir_f = spectra if spectra is not None else (fft_module().rfft(clip), folded_spectrum(rir, samples))
+        return fft_module().irfft(clip_f[None, :] * rir_f, n=samples, axis=1).astype(np.float32)
     start = step * samples - (rir.shape[1] - 1)
     idx = np.mod(np.arange(start, (step + 1) * samples), period)
     return signal.fftconvolve(clip[idx][None, :], rir, mode="valid", axes=1)[:, :samples].astype(np.float32)
@@ -194,7 +202,7 @@ class AudioRenderer:
             return cached
         if self.onset_mode == "steady" and len(ep.clip) == self.samples_per_step:
             if ep.clip_spectrum is None:
-                ep.clip_spectrum = np.fft.rfft(ep.clip.astype(np.float64))
+                ep.clip_spectrum = fft_module().rfft(ep.clip.astype(np.float64))
             audio = render_steady(
                 ep.clip,
                 None,

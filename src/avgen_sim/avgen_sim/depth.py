@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avgen_sim.geometry import ray_box_intervals
+from avgen_sim import kernels
+from avgen_sim.geometry import ray_box_intervals, slab
 from avgen_sim.scene import Scene
 
 
@@ -85,6 +86,18 @@ class DepthRenderer:
 
     def render(self, x: float, y: float, yaw: float) -> np.ndarray:
         """Depth image (height, width) float32 at camera position (x, y) looking along ``yaw``."""
+        if kernels.compiled():
+            cam = self.camera
+            out = np.empty((cam.height, cam.width), dtype=np.float32)
+            _render_kernel(
+                float(x), float(y), float(yaw), self._tan_u, self._L, self._k, cam.cy, cam.focal, self._plane_depth,
+                self._walls, self._others, self._reach, cam.sensor_height, cam.max_range, cam.min_range, out,
+            )  # fmt: skip
+            return out
+        return self.render_reference(x, y, yaw)
+
+    def render_reference(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """:meth:`render` in NumPy (the reference path)."""
         cam = self.camera
         c, s = np.cos(yaw), np.sin(yaw)
         # column ray direction (unnormalised: forward + tan_u * left), per unit optical depth
@@ -135,3 +148,89 @@ class DepthRenderer:
     def render_many(self, poses: np.ndarray) -> np.ndarray:
         """(N, 3) poses (x, y, yaw) -> (N, height, width) float32."""
         return np.stack([self.render(float(px), float(py), float(yaw)) for px, py, yaw in poses])
+
+
+@kernels.helper
+def _near(boxes, b: int, x: float, y: float, reach: float) -> bool:
+    """Whether box ``b``'s footprint is within ``reach`` of (x, y) (DepthRenderer._nearby's test)."""
+    dx = max(max(boxes[b, 0] - x, x - boxes[b, 2]), 0.0)
+    dy = max(max(boxes[b, 1] - y, y - boxes[b, 3]), 0.0)
+    return dx * dx + dy * dy <= reach * reach
+
+
+@kernels.jit
+def _render_kernel(x, y, yaw, tan_u, L, k, cy, f, plane_depth, walls, others, reach, h, max_range, min_range, out):
+    """DepthRenderer.render_reference per column: the nearest wall, then the lower boxes in front
+    of it resolved per pixel (front face, top or bottom), the same arithmetic in the same order."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    far, near = np.float32(max_range), np.float32(min_range)
+    height, width = out.shape
+    image = np.empty(height)
+    near_walls = np.array([b for b in range(walls.shape[0]) if _near(walls, b, x, y, reach)], dtype=np.int64)
+    near_others = np.array([b for b in range(others.shape[0]) if _near(others, b, x, y, reach)], dtype=np.int64)
+    for u in range(width):
+        dx = (c - s * tan_u[u]) / L[u]
+        dy = (s + c * tan_u[u]) / L[u]
+        s_hit = np.inf
+        for b in near_walls:
+            t0, t1 = slab(x, y, dx, dy, walls[b, 0], walls[b, 1], walls[b, 2], walls[b, 3])
+            if t1 >= max(t0, 0.0) and max(t0, 0.0) < s_hit:
+                s_hit = max(t0, 0.0)
+        depth_wall = s_hit / L[u]
+        for v in range(height):
+            image[v] = min(plane_depth[v], depth_wall)
+        for b in near_others:
+            t0, t1 = slab(x, y, dx, dy, others[b, 0], others[b, 1], others[b, 2], others[b, 3])
+            s0 = max(t0, 0.0)
+            if not (t1 >= s0 and s0 / L[u] < depth_wall):
+                continue
+            z_in = s0 / L[u]
+            z_out = t1 / L[u]
+            z0, z1 = others[b, 4], others[b, 5]
+            # Rows whose ray can meet the box have slopes k between these bounds (front face,
+            # top, bottom); k is (v - cy) / f, so they are a band of rows, widened by 2 against
+            # rounding. Each row in it is then tested exactly as the reference tests every row.
+            v0, v1 = 0, height
+            if z_in > 0:
+                k_lo = min((h - z1) / z_in, (h - z1) / z_out)
+                k_hi = max((h - z0) / z_in, (h - z0) / z_out)
+                if np.isfinite(k_lo):
+                    v0 = min(max(int(np.floor(cy + f * k_lo)) - 2, 0), height)
+                if np.isfinite(k_hi):
+                    v1 = min(max(int(np.ceil(cy + f * k_hi)) + 3, 0), height)
+            for v in range(v0, v1):
+                if image[v] <= z_in:  # every hit of this box is at z_in or beyond
+                    continue
+                kv = k[v]
+                height_in = h - z_in * kv
+                d = np.inf
+                if height_in >= z0 and height_in <= z1:
+                    d = z_in
+                elif height_in > z1 and kv > 0:
+                    z_top = (h - z1) / kv  # ray meets the top plane (descending rays)
+                    if z_top <= z_out:
+                        d = z_top
+                elif height_in < z0 and kv < 0:
+                    z_bot = (h - z0) / kv  # ray meets the bottom plane (ascending rays)
+                    if z_bot <= z_out:
+                        d = z_bot
+                if d < image[v]:
+                    image[v] = d
+        for v in range(height):
+            z = np.float32(image[v])
+            if z > far:  # compared in float32, as NumPy compares a float32 image with a Python float
+                z = np.float32(np.inf)
+            elif min_range > 0 and z < near:
+                z = np.float32(-np.inf)
+            out[v, u] = z
+
+
+def warm_up_kernels() -> None:
+    walls = np.array([[-1.0, -1.0, 1.0, -0.9, 0.0, 3.0]])
+    others = np.array([[0.5, -0.5, 0.7, 0.5, 0.0, 0.5]])
+    out = np.empty((2, 2), dtype=np.float32)
+    one = np.ones(2)
+    _render_kernel(0.0, 0.0, 0.0, one * 0.1, one, one * 0.1, 0.5, 10.0, one, walls, others, 10.0, 1.25, 10.0, 0.0, out)
+
+
+kernels.register_warm_up(__name__, warm_up_kernels)

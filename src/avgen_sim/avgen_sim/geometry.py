@@ -1,10 +1,16 @@
-"""Geometry kernels shared by depth rendering, the navigation graph and acoustics (NumPy only)."""
+"""Geometry kernels shared by depth rendering, the navigation graph and acoustics.
+
+The slab tests have a NumPy reference and a compiled kernel (:mod:`avgen_sim.kernels`) that does
+the same operations per ray and box, so both give the same intervals to the last bit.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+
+from avgen_sim import kernels
 
 
 @dataclass(frozen=True)
@@ -76,6 +82,21 @@ def ray_box_intervals(origin: np.ndarray, dirs: np.ndarray, boxes: np.ndarray) -
     Returns ``t_enter, t_exit`` of shape (R, K) in metres along each ray; a ray misses a box when
     ``t_exit < max(t_enter, 0)``. A ray starting inside a box has ``t_enter < 0``.
     """
+    if kernels.compiled():
+        origins = np.asarray(origin, dtype=np.float64).reshape(-1, 2)
+        dirs = np.asarray(dirs, dtype=np.float64)
+        boxes = np.asarray(boxes, dtype=np.float64)
+        t_enter = np.empty((len(dirs), len(boxes)))
+        t_exit = np.empty((len(dirs), len(boxes)))
+        _ray_box_kernel(origins, dirs, boxes, t_enter, t_exit)
+        return t_enter, t_exit
+    return ray_box_intervals_reference(origin, dirs, boxes)
+
+
+def ray_box_intervals_reference(
+    origin: np.ndarray, dirs: np.ndarray, boxes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`ray_box_intervals` in NumPy (the reference path)."""
     origin = np.asarray(origin, dtype=np.float64)
     ox = origin[..., 0].reshape(-1, 1)
     oy = origin[..., 1].reshape(-1, 1)
@@ -112,6 +133,12 @@ def segments_blocked(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.ndar
     """For segments p[i] -> q[i] (M, 2): True where the segment crosses any box footprint."""
     if len(boxes) == 0 or len(p) == 0:
         return np.zeros(len(p), dtype=bool)
+    if kernels.compiled():
+        out = np.empty(len(p), dtype=np.bool_)
+        _segments_kernel(
+            np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64), np.asarray(boxes, dtype=np.float64), out
+        )
+        return out
     d = q - p
     length = np.linalg.norm(d, axis=1)
     safe = np.where(length > 0, length, 1.0)
@@ -119,3 +146,67 @@ def segments_blocked(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.ndar
     t_enter, t_exit = ray_box_intervals(p, dirs, boxes)
     hit = (t_exit >= np.maximum(t_enter, 0.0)) & (t_enter <= length[:, None])
     return hit.any(axis=1)
+
+
+# -- compiled kernels -------------------------------------------------------------------------------
+@kernels.helper
+def slab(ox: float, oy: float, dx: float, dy: float, x0: float, y0: float, x1: float, y1: float) -> tuple[float, float]:
+    """(t_enter, t_exit) of one ray and one box footprint, as :func:`ray_box_intervals_reference`
+    computes them: the inverse direction per axis, or for a ray parallel to an axis (component
+    within 1e-12 of 0) the whole line when the origin is inside that slab, and nothing otherwise."""
+    if abs(dx) > 1e-12:
+        inv = 1.0 / dx
+        a = (x0 - ox) * inv
+        b = (x1 - ox) * inv
+        tmin_x, tmax_x = min(a, b), max(a, b)
+    elif x0 <= ox and ox <= x1:
+        tmin_x, tmax_x = -np.inf, np.inf
+    else:
+        tmin_x, tmax_x = np.inf, -np.inf
+    if abs(dy) > 1e-12:
+        inv = 1.0 / dy
+        a = (y0 - oy) * inv
+        b = (y1 - oy) * inv
+        tmin_y, tmax_y = min(a, b), max(a, b)
+    elif y0 <= oy and oy <= y1:
+        tmin_y, tmax_y = -np.inf, np.inf
+    else:
+        tmin_y, tmax_y = np.inf, -np.inf
+    return max(tmin_x, tmin_y), min(tmax_x, tmax_y)
+
+
+@kernels.jit
+def _ray_box_kernel(origins, dirs, boxes, t_enter, t_exit):
+    one = origins.shape[0] == 1
+    for i in range(dirs.shape[0]):
+        o = 0 if one else i
+        for k in range(boxes.shape[0]):
+            t_enter[i, k], t_exit[i, k] = slab(
+                origins[o, 0], origins[o, 1], dirs[i, 0], dirs[i, 1], boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+            )
+
+
+@kernels.jit
+def _segments_kernel(p, q, boxes, out):
+    for i in range(p.shape[0]):
+        dx = q[i, 0] - p[i, 0]
+        dy = q[i, 1] - p[i, 1]
+        length = np.sqrt(dx * dx + dy * dy)
+        safe = length if length > 0 else 1.0
+        dx, dy = dx / safe, dy / safe
+        blocked = False
+        for k in range(boxes.shape[0]):
+            t0, t1 = slab(p[i, 0], p[i, 1], dx, dy, boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3])
+            if t1 >= max(t0, 0.0) and t0 <= length:
+                blocked = True
+                break
+        out[i] = blocked
+
+
+def warm_up_kernels() -> None:
+    box = np.array([[0.0, 0.0, 1.0, 1.0]])
+    ray_box_intervals(np.zeros(2), np.array([[1.0, 0.0]]), box)
+    segments_blocked(np.zeros((1, 2)), np.ones((1, 2)), box)
+
+
+kernels.register_warm_up(__name__, warm_up_kernels)

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
+from avgen_sim import kernels as _kernels
 from avgen_sim.errors import SoundError
 
 SPEED_OF_SOUND = 343.0
@@ -194,3 +195,116 @@ class SofaHRTF:
             mean_w = float(np.average(lowpass_weights, weights=np.abs(amplitudes)))
             out = (1 - mean_w) * out + mean_w * signal.lfilter(*diffraction_lp, out, axis=1)
         return out
+
+
+# -- compiled kernels -------------------------------------------------------------------------------
+@_kernels.helper
+def _first_order(b, a, x, out, add: bool) -> None:
+    """First-order IIR of ``x`` into ``out`` (added when ``add``), transposed direct form II as
+    scipy.signal.lfilter runs it (coefficients normalised by a[0])."""
+    b0, b1, a1 = b[0] / a[0], b[1] / a[0], a[1] / a[0]
+    z = 0.0
+    for n in range(x.shape[0]):
+        y = z + b0 * x[n]
+        z = b1 * x[n] - a1 * y
+        if add:
+            out[n] += y
+        else:
+            out[n] = y
+
+
+@_kernels.jit
+def brir_kernel(
+    times, amplitudes, dirs, lowpass_w, yaw, a_c, alpha_min, theta_min, fs, b, a, db, da,
+    early_n, tail, onset, tail_gain, fade, out,
+):  # fmt: skip
+    """BRIRModel.brir for the spherical head in one pass: the arrivals turned into the head frame,
+    their ear angles, Woodworth delays, shadow gains and fractional-delay taps, the impulse trains,
+    the head-shadow and diffraction filters, then the reverberant tail with its fade-in; written
+    into ``out`` (2, length) float32. The same formulas as the reference in the same order;
+    transcendental functions may round differently in the last bit (libm against NumPy's SIMD)."""
+    m = times.shape[0]
+    length = out.shape[1]
+    half = 8  # FRAC_TAPS // 2
+    c, s = np.cos(yaw), np.sin(yaw)
+    diffracted = False
+    for i in range(m):
+        if lowpass_w[i] > 0:
+            diffracted = True
+    nw = 4 if diffracted else 2
+    trains = np.zeros((nw, 2, early_n))
+    for i in range(m):
+        hx = c * dirs[i, 0] + s * dirs[i, 1]
+        hy = -s * dirs[i, 0] + c * dirs[i, 1]
+        hz = dirs[i, 2]
+        norm = np.sqrt(hx * hx + hy * hy + hz * hz)
+        for e in range(2):
+            dy = (hy if e == 0 else -hy) / norm
+            theta = np.arccos(min(max(dy, -1.0), 1.0))
+            delay = -a_c * np.cos(theta) if theta < np.pi / 2 else a_c * (theta - np.pi / 2)
+            t = (times[i] + delay) * fs
+            base = np.floor(t)
+            frac = t - base
+            alpha = (1 + alpha_min / 2) + (1 - alpha_min / 2) * np.cos(theta / theta_min * np.pi)
+            w = lowpass_w[i]
+            amp = amplitudes[i]
+            w0 = amp * (1 - w)
+            w1 = amp * (1 - w) * alpha
+            w2 = amp * w
+            w3 = amp * w * alpha
+            start = int(base) - half + 1
+            for k in range(2 * half):
+                n = start + k
+                if n < 0 or n >= early_n:
+                    continue
+                x = (k - half + 1) - frac
+                px = np.pi * (x if x != 0 else 1.0e-20)
+                x8 = x / half
+                p8 = np.pi * (x8 if x8 != 0 else 1.0e-20)
+                tap = (np.sin(px) / px) * (np.sin(p8) / p8)
+                trains[0, e, n] += tap * w0
+                trains[1, e, n] += tap * w1
+                if diffracted:
+                    trains[2, e, n] += tap * w2
+                    trains[3, e, n] += tap * w3
+    y = np.zeros((2, length))
+    x = np.empty(early_n)
+    low = np.empty(early_n)
+    for e in range(2):
+        for n in range(early_n):
+            x[n] = trains[0, e, n] - trains[1, e, n]
+        _first_order(b, a, x, y[e, :early_n], False)
+        for n in range(early_n):
+            y[e, n] += trains[1, e, n]
+        if diffracted:
+            for n in range(early_n):
+                x[n] = trains[2, e, n] - trains[3, e, n]
+            _first_order(b, a, x, low, False)
+            for n in range(early_n):
+                low[n] += trains[3, e, n]
+            _first_order(db, da, low, y[e, :early_n], True)
+    if tail.shape[1] > 0 and onset < length:
+        count = min(tail.shape[1], length - onset)
+        for e in range(2):
+            for n in range(count):
+                v = np.float64(tail[e, n]) * tail_gain
+                if n < fade:
+                    v *= n * (1.0 / fade)
+                y[e, onset + n] += v
+    for e in range(2):
+        for n in range(length):
+            out[e, n] = np.float32(y[e, n])
+
+
+def warm_up_kernels() -> None:
+    head = SphericalHead()
+    lp = signal.butter(1, 1500.0, fs=16000)
+    b, a = head.lowpass(16000)
+    one = np.ones(1)
+    brir_kernel(
+        one * 0.001, one, np.array([[1.0, 0.0, 0.0]]), one * 0.5, 0.0, 0.0003, 0.1, 2.6, 16000.0, b, a, *lp,
+        64, np.ones((2, 8), dtype=np.float32), 32, 0.1, 4, np.empty((2, 64), dtype=np.float32),
+    )  # fmt: skip
+
+
+_kernels.register_warm_up(__name__, warm_up_kernels)

@@ -23,6 +23,15 @@ of every low-level step's pose, for the acoustic map), ``depth`` (renders and th
 ``low_level_steps_per_decision`` is what one waypoint costs the simulator. ``--weights shipped``
 starts from the shipped model's weights: a trained agent stops sooner than a random one, so its
 episodes are shorter and it meets more new poses.
+
+Compiled kernels against the reference (:mod:`avgen_sim.kernels`): by default every config is
+timed twice in the same run, on the compiled kernels and then on the NumPy reference path, so the
+ratios hold on a noisy machine. The row is the compiled run's; ``reference`` holds the reference
+run's figures; ``simulation_ms_per_decision`` is everything but ``policy_act`` and ``ppo_update``;
+``simulation_speedup`` is the reference's simulation time over the compiled one's, and
+``simulation_share`` the compiled simulation's share of the process's time. ``kernel_warm_up_s``
+is what compiling (first process on a machine) or loading (later ones) the kernels took.
+``--kernels compiled`` or ``reference`` times one path only.
 """
 
 from __future__ import annotations
@@ -38,7 +47,7 @@ from avgen_policy import checkpoint
 from avgen_policy.config import load_config
 from avgen_policy.stages import StageClock, stages_for
 from avgen_policy.trainer import Trainer
-from avgen_sim import machine
+from avgen_sim import kernels, machine
 from avgen_sim.cli import tool
 from avgen_sim.config import ConfigError
 from avgen_sim.episodes import scene_ids
@@ -75,9 +84,14 @@ def _measure(
     world: int = 1,
     breakdown: bool = True,
     weights: str | None = None,
+    kernel_mode: str = "compiled",
 ) -> dict:
     import torch.distributed as dist
 
+    kernels.select(kernel_mode)
+    t_kernels = time.monotonic()
+    kernels.warm_up()
+    t_kernels = time.monotonic() - t_kernels
     overrides = {"train": {"val_every": 10**9, "checkpoint_every": 10**9}, **weights_overrides(name, preset, weights)}
     cfg = load_config(name, preset, overrides)
     with tempfile.TemporaryDirectory() as tmp:
@@ -114,13 +128,36 @@ def _measure(
         "timed_updates": updates,
         "scene_generation_s": round(t_scenes, 1),
         "weights": source or "random (a fresh network)",
+        "kernels": kernels.mode(),
     }
+    if kernels.compiled():
+        out["kernel_warm_up_s"] = round(t_kernels, 2)
     if breakdown:
         mine = (trainer.decisions - d0) // world  # this process's own decisions
         out["process_ms_per_decision"] = round(1000 * own / mine, 3)
         out["low_level_steps_per_decision"] = round(clock.low_steps / mine, 2)
-        out["breakdown_ms_per_decision"] = clock.breakdown(own, mine)
+        out["breakdown_ms_per_decision"] = parts = clock.breakdown(own, mine)
+        network = parts.get("policy_act", 0.0) + parts.get("ppo_update", 0.0)
+        out["simulation_ms_per_decision"] = round(out["process_ms_per_decision"] - network, 3)
     return out
+
+
+def compare(compiled_row: dict, reference_row: dict) -> dict:
+    """The compiled run's row with the reference run's figures and the ratios between them."""
+    row = dict(compiled_row)
+    keep = (
+        "decisions_per_second",
+        "process_ms_per_decision",
+        "simulation_ms_per_decision",
+        "breakdown_ms_per_decision",
+    )
+    row["reference"] = {k: reference_row[k] for k in keep if k in reference_row}
+    if "simulation_ms_per_decision" in row and "simulation_ms_per_decision" in reference_row:
+        sim, ref = row["simulation_ms_per_decision"], reference_row["simulation_ms_per_decision"]
+        row["simulation_speedup"] = round(ref / sim, 2) if sim > 0 else None
+        row["simulation_share"] = round(sim / row["process_ms_per_decision"], 3)
+    row["decisions_speedup"] = round(row["decisions_per_second"] / reference_row["decisions_per_second"], 2)
+    return row
 
 
 def _worker(
@@ -134,23 +171,28 @@ def _worker(
     out: str,
     breakdown: bool,
     weights: str | None,
+    kernel_mode: str,
 ):
     import torch.distributed as dist
 
     dist.init_process_group("gloo", init_method=f"tcp://127.0.0.1:{port}", rank=rank, world_size=world)
     try:
-        result = {name: _measure(name, preset, warmup, updates, rank, world, breakdown, weights) for name in names}
+        result = {
+            name: _measure(name, preset, warmup, updates, rank, world, breakdown, weights, kernel_mode)
+            for name in names
+        }
     finally:
         dist.destroy_process_group()
     if rank == 0:
         Path(out).write_text(json.dumps(result))
 
 
-def _run_group(configs: list[str], nproc: int, args: argparse.Namespace) -> dict:
+def _run_group(configs: list[str], nproc: int, args: argparse.Namespace, kernel_mode: str) -> dict:
     """Time ``configs`` with ``nproc`` data-parallel processes each; their rows by name."""
     if nproc == 1:
+        a = args
         return {
-            name: _measure(name, args.preset, args.warmup, args.updates, breakdown=args.breakdown, weights=args.weights)
+            name: _measure(name, a.preset, a.warmup, a.updates, 0, 1, a.breakdown, a.weights, kernel_mode)
             for name in configs
         }
     import torch.multiprocessing as mp
@@ -172,6 +214,7 @@ def _run_group(configs: list[str], nproc: int, args: argparse.Namespace) -> dict
                 str(result),
                 args.breakdown,
                 args.weights,
+                kernel_mode,
             ),
             nprocs=nproc,
             join=True,
@@ -211,6 +254,13 @@ def main(argv: list[str] | None = None) -> int:
         help="start from these weights instead of a fresh network: a checkpoint file, or 'shipped' for "
         "the shipped model of each config's agent (times a trained agent's shorter episodes)",
     )
+    p.add_argument(
+        "--kernels",
+        choices=["both", *kernels.MODES],
+        default="both",
+        help="time the compiled kernels and the NumPy reference path in the same run and compare them "
+        "(both, the default), or one of them",
+    )
     args = p.parse_args(argv)
     if (args.nproc is not None and args.nproc < 1) or args.updates < 1 or args.warmup < 0:
         raise ConfigError("--nproc and --updates must be at least 1, --warmup at least 0")
@@ -225,8 +275,11 @@ def main(argv: list[str] | None = None) -> int:
             cfg = load_config(name, args.preset, weights_overrides(name, args.preset, args.weights))
             start_weights(build_policy(cfg), cfg, args.weights)
     out: dict = {"preset": args.preset, "cpus": os.cpu_count()}
+    modes = ["compiled", "reference"] if args.kernels == "both" else [args.kernels]
     for nproc in sorted(set(nprocs.values())):  # each config as its preset runs it, unless --nproc says
-        out.update(_run_group([n for n in args.configs if nprocs[n] == nproc], nproc, args))
+        group = [n for n in args.configs if nprocs[n] == nproc]
+        rows = [_run_group(group, nproc, args, mode) for mode in modes]
+        out.update(rows[0] if len(rows) == 1 else {n: compare(rows[0][n], rows[1][n]) for n in group})
     out["machine"] = machine.describe()  # speeds differ 2-3x between machines: a figure names its CPU
     print(json.dumps(out, indent=1))
     return 0
