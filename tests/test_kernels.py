@@ -1,10 +1,11 @@
 """The compiled kernels against the NumPy reference path (:mod:`avgen_sim.kernels`).
 
-Slab tests, segment blocking, depth images and occupancy grids must agree exactly: the kernels do
-the same IEEE operations in the same order. BRIRs and steady-state audio agree within 1e-6 of their
-peak: there the kernels call libm's transcendental functions and scipy's FFT where the reference
-calls NumPy's, which may round the last bit differently on some processors. A 2-update training
-run takes the same actions on both paths.
+Slab tests, segment blocking, depth images, occupancy grids and the planner's lattices, masks and
+plans must agree exactly: the kernels do the same IEEE operations in the same order. BRIRs and
+steady-state audio agree within 1e-6 of their peak: there the kernels call libm's transcendental
+functions, sum in order and use scipy's FFT where the reference calls NumPy's, which may round the
+last bit differently on some processors. A 2-update training run takes the same actions on both
+paths (src/avgen_policy/test/test_policy_kernels.py).
 """
 
 from __future__ import annotations
@@ -167,3 +168,44 @@ def test_brirs_and_steady_audio_agree_within_1e6_of_their_peak(library):
 
         got, want = both(heard)
         assert np.abs(got.astype(np.float64) - want).max() <= 1e-6 * float(np.abs(want).max())
+
+
+def test_lattices_masks_and_plans_agree_exactly(library):
+    """Lattice edges (with dilation and bumps), reachability (the navigability mask), wavefront
+    distances, fewest-turn tables, plans and kept-plan checks, on maps built from depth."""
+    from avgen_planner.planner import Lattice, PlannerConfig, lattice_mask, segments_free
+
+    rng = np.random.default_rng(4)
+    scenes = list(HOMES[:6])
+    if MAPS.is_dir():
+        scenes.append(str(MAPS / "warehouse.yaml"))
+    checked = 0
+    for sid in scenes:
+        entry = library.get(sid)
+        grid = OccupancyMap()
+        origin = entry.graph.positions[0]
+        for i, (x, y, yaw) in enumerate(random_poses(entry, rng, 40)):
+            grid.update(entry.depth.render(x, y, yaw), (x - origin[0], y - origin[1], yaw))
+            cfg = PlannerConfig(agent_radius=0.15 if i % 2 else 0.0)
+            bumps = rng.uniform(-3, 3, size=(3, 2)) if i % 3 == 0 else None
+            pose = (x - origin[0], y - origin[1], yaw)
+            start = (int(rng.integers(-6, 7)), int(rng.integers(-6, 7)))
+            goal = (int(rng.integers(-4, 5)), int(rng.integers(-4, 5)))
+            heading = int(rng.integers(4))
+            p = rng.uniform(-4, 4, size=(12, 2)) + pose[:2]
+            q = p + rng.uniform(-1, 1, size=(12, 2))
+
+            def run(grid=grid, cfg=cfg, bumps=bumps, pose=pose, start=start, goal=goal, heading=heading, p=p, q=q):
+                lattice = Lattice(grid, pose, cfg, bumps)
+                dist = lattice.distances_to(goal)
+                return (
+                    lattice.open, lattice_mask(lattice), dist, lattice.distances_to(goal, until=start),
+                    lattice.turns_to(dist), lattice.plan(start, heading, goal),
+                    segments_free(grid, p, q, cfg, bumps),
+                )  # fmt: skip
+
+            got, want = both(run)
+            for a, b in zip(got, want, strict=True):
+                assert (a == b) if isinstance(b, list) or b is None else np.array_equal(a, b), sid
+            checked += 1
+    assert checked >= 240

@@ -51,6 +51,7 @@ import numpy as np
 from scipy import ndimage
 
 from avgen_perception.occupancy import OccupancyMap
+from avgen_sim import kernels
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3  # as avgen_sim.navgraph
 WAYPOINT_GRID = 9  # waypoints per side
@@ -161,10 +162,23 @@ class Lattice:
             [ax + a * self._axes[0, 0] + b * self._axes[1, 0], ay + a * self._axes[0, 1] + b * self._axes[1, 1]], -1
         )
 
-        self.edges = edges = EdgeChecker(occupancy, self.xy, cfg, bumps, obstacles)
         self.open = np.zeros((4, n, n), dtype=bool)
-        free0 = edges.free(self.xy[:-1, :], self.xy[1:, :])  # edges (i, j) - (i + 1, j)
-        free1 = edges.free(self.xy[:, :-1], self.xy[:, 1:])  # edges (i, j) - (i, j + 1)
+        if kernels.compiled() and obstacles is None:
+            # every edge read from the map at its samples and their dilation disks (segments_free's
+            # test, which answers as EdgeChecker's dilated block does), in one pass
+            free0 = np.empty((n - 1, n), dtype=bool)
+            free1 = np.empty((n, n - 1), dtype=bool)
+            oc = occupancy.config
+            di, dj = _disk(oc.cell_size, cfg.agent_radius)
+            _edges_kernel(
+                self.xy, _ramp(_samples(cfg, occupancy)), oc.origin[0], oc.origin[1], oc.cell_size,
+                occupancy.occupied, occupancy.explored, np.float32(oc.obstacle_threshold), di, dj,
+                _bump_points(bumps), 0.25 * cfg.grid_size, free0, free1,
+            )  # fmt: skip
+        else:
+            edges = EdgeChecker(occupancy, self.xy, cfg, bumps, obstacles)
+            free0 = edges.free(self.xy[:-1, :], self.xy[1:, :])  # edges (i, j) - (i + 1, j)
+            free1 = edges.free(self.xy[:, :-1], self.xy[:, 1:])  # edges (i, j) - (i, j + 1)
         self.open[0, :-1, :] = free0  # forward from i
         self.open[2, 1:, :] = free0  # back from i + 1
         self.open[1, :, :-1] = free1  # left from j
@@ -196,6 +210,10 @@ class Lattice:
         dist = np.full((n, n), -1, dtype=np.int64)
         if not self.contains(goal):
             return dist
+        if kernels.compiled():
+            stop = until is not None and self.contains(until)
+            _distances_kernel(self.open, goal[0] + R, goal[1] + R, stop, *(until if stop else (0, 0)), R, dist)
+            return dist
         front = np.zeros((n, n), dtype=bool)
         front[goal[0] + R, goal[1] + R] = True
         dist[front] = 0
@@ -223,6 +241,10 @@ class Lattice:
         nodes on even pixels, each open edge on the pixel between its nodes; one labelling pass
         instead of a wavefront loop of up to 2 * (n - 1) layers (0.4 ms at 21 x 21)."""
         n, R = self.size, self.radius
+        if kernels.compiled():
+            out = np.zeros((n, n), dtype=bool)
+            _reachable_kernel(self.open, R, out)
+            return out
         image = np.zeros((2 * n - 1, 2 * n - 1), dtype=bool)
         image[::2, ::2] = True
         image[1::2, ::2] = self.open[0, :-1, :]  # edge (i, j) - (i + 1, j)
@@ -237,6 +259,11 @@ class Lattice:
         layers up to ``up_to`` hops (all by default)."""
         n = self.size
         big = 1 << 20
+        if kernels.compiled():
+            last = int(dist.max()) if up_to is None else min(int(up_to), int(dist.max()))
+            out = np.full((4, n, n), big, dtype=np.int64)
+            _turns_kernel(self.open, dist, last, out)
+            return out
         flat_dist = np.append(dist.ravel(), -2)  # index n * n: "no neighbour"
         turns = np.full((4, n * n + 1), big, dtype=np.int64)
         turns[:, :-1][:, flat_dist[:-1] == 0] = 0
@@ -364,9 +391,25 @@ def _ramp(steps: int) -> np.ndarray:
     return t
 
 
+def _samples(cfg: PlannerConfig, occupancy: OccupancyMap) -> int:
+    return int(np.ceil(cfg.grid_size / (0.5 * occupancy.config.cell_size))) + 1
+
+
+@functools.lru_cache(maxsize=8)
+def _disk(res: float, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cell offsets (di, dj) within ``radius`` of a cell (the dilation of the edge test)."""
+    k = int(np.floor(radius / res + 1e-9))
+    di, dj = np.mgrid[-k : k + 1, -k : k + 1]
+    disk = np.hypot(di, dj) * res <= radius + 1e-9
+    out = (di[disk].astype(np.int64), dj[disk].astype(np.int64))
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def _sample_cells(occupancy: OccupancyMap, p: np.ndarray, q: np.ndarray, cfg: PlannerConfig):
     """(row, col) cells (..., S) of the samples of segments p -> q, half a cell apart, ends included."""
-    t = _ramp(int(np.ceil(cfg.grid_size / (0.5 * occupancy.config.cell_size))) + 1)
+    t = _ramp(_samples(cfg, occupancy))
     xs = p[..., 0, None] + (q[..., 0] - p[..., 0])[..., None] * t
     ys = p[..., 1, None] + (q[..., 1] - p[..., 1])[..., None] * t
     return occupancy.world_to_cell(xs, ys)
@@ -395,6 +438,16 @@ def segments_free(
     cfg = config or PlannerConfig()
     p = np.asarray(p, dtype=np.float64)
     q = np.asarray(q, dtype=np.float64)
+    if kernels.compiled() and p.ndim == 2:
+        oc = occupancy.config
+        out = np.empty(len(p), dtype=bool)
+        di, dj = _disk(oc.cell_size, cfg.agent_radius)
+        _segments_free_kernel(
+            p, q, _ramp(_samples(cfg, occupancy)), oc.origin[0], oc.origin[1], oc.cell_size, occupancy.occupied,
+            occupancy.explored, np.float32(oc.obstacle_threshold), di, dj, _bump_points(bumps),
+            0.25 * cfg.grid_size, out,
+        )  # fmt: skip
+        return out
     row, col = _sample_cells(occupancy, p, q, cfg)
     res = occupancy.config.cell_size
     k = int(np.floor(cfg.agent_radius / res + 1e-9))
@@ -634,3 +687,147 @@ class WaypointPlanner:
         c, s = np.cos(yaw), np.sin(yaw)
         ab = np.asarray(nodes, dtype=np.float64).reshape(-1, 2)
         return np.column_stack([x + g * (c * ab[:, 0] - s * ab[:, 1]), y + g * (s * ab[:, 0] + c * ab[:, 1])])
+
+
+# -- compiled kernels -------------------------------------------------------------------------------
+@kernels.helper
+def _segment_free(px, py, qx, qy, t, ox, oy, res, occ, exp, thr, di, dj, bumps, near) -> bool:
+    """segments_free for one segment: no sample (nor its dilation disk) on an obstacle cell or
+    off the map, and the midpoint not within ``near`` of a bump; the reference's arithmetic (the
+    threshold comes as float32, as NumPy compares the float32 grids with a Python float)."""
+    n_rows, n_cols = occ.shape
+    for s in range(t.shape[0]):
+        x = px + (qx - px) * t[s]
+        y = py + (qy - py) * t[s]
+        col = int(np.floor((x - ox) / res))
+        row = int(np.floor((y - oy) / res))
+        for k in range(di.shape[0]):
+            r, c = row + di[k], col + dj[k]
+            if r < 0 or r >= n_rows or c < 0 or c >= n_cols:
+                return False
+            if occ[r, c] >= thr and exp[r, c] >= thr:
+                return False
+    mx, my = 0.5 * (px + qx), 0.5 * (py + qy)
+    for b in range(bumps.shape[0]):  # noqa: SIM110  (a loop: Numba compiles no generator in all())
+        if np.hypot(mx - bumps[b, 0], my - bumps[b, 1]) < near:
+            return False
+    return True
+
+
+@kernels.jit
+def _segments_free_kernel(p, q, t, ox, oy, res, occ, exp, thr, di, dj, bumps, near, out):
+    for i in range(p.shape[0]):
+        out[i] = _segment_free(p[i, 0], p[i, 1], q[i, 0], q[i, 1], t, ox, oy, res, occ, exp, thr, di, dj, bumps, near)
+
+
+@kernels.jit
+def _edges_kernel(xy, t, ox, oy, res, occ, exp, thr, di, dj, bumps, near, free0, free1):
+    """Lattice edges: free0[i, j] for (i, j) - (i + 1, j), free1[i, j] for (i, j) - (i, j + 1)."""
+    n = xy.shape[0]
+    for i in range(n):
+        for j in range(n):
+            if i + 1 < n:
+                free0[i, j] = _segment_free(
+                    xy[i, j, 0], xy[i, j, 1], xy[i + 1, j, 0], xy[i + 1, j, 1],
+                    t, ox, oy, res, occ, exp, thr, di, dj, bumps, near,
+                )  # fmt: skip
+            if j + 1 < n:
+                free1[i, j] = _segment_free(
+                    xy[i, j, 0], xy[i, j, 1], xy[i, j + 1, 0], xy[i, j + 1, 1],
+                    t, ox, oy, res, occ, exp, thr, di, dj, bumps, near,
+                )  # fmt: skip
+
+
+@kernels.jit
+def _reachable_kernel(open_, R, out):
+    """Lattice.reachable by a breadth-first search from the anchor over open edges."""
+    n = out.shape[0]
+    queue = np.empty(n * n, dtype=np.int64)
+    out[R, R] = True
+    queue[0] = R * n + R
+    head, tail = 0, 1
+    while head < tail:
+        i, j = queue[head] // n, queue[head] % n
+        head += 1
+        for d in range(4):
+            a = i + (1 if d == 0 else -1 if d == 2 else 0)
+            b = j + (1 if d == 1 else -1 if d == 3 else 0)
+            if 0 <= a < n and 0 <= b < n and open_[d, i, j] and not out[a, b]:
+                out[a, b] = True
+                queue[tail] = a * n + b
+                tail += 1
+
+
+@kernels.helper
+def _neighbour(i: int, j: int, d: int) -> tuple[int, int]:
+    """Node (i, j) moved one step in lattice direction d (DIRECTIONS)."""
+    return i + (1 if d == 0 else -1 if d == 2 else 0), j + (1 if d == 1 else -1 if d == 3 else 0)
+
+
+@kernels.jit
+def _distances_kernel(open_, gi, gj, stop, ui, uj, R, dist):
+    """Lattice.distances_to's wavefront, layer by layer: node p joins layer k when it can move onto
+    a node of layer k - 1; with ``stop``, the search ends after the layer that reaches (ui, uj)."""
+    n = dist.shape[0]
+    front = np.empty(n * n, dtype=np.int64)
+    new = np.empty(n * n, dtype=np.int64)
+    dist[gi, gj] = 0
+    front[0] = gi * n + gj
+    size, k = 1, 0
+    while size > 0:
+        k += 1
+        count = 0
+        for f in range(size):
+            fi, fj = front[f] // n, front[f] % n
+            for d in range(4):  # p = front node moved back along d; p moves along d onto it
+                pi, pj = _neighbour(fi, fj, (d + 2) % 4)
+                if 0 <= pi < n and 0 <= pj < n and dist[pi, pj] < 0 and open_[d, pi, pj]:
+                    dist[pi, pj] = k
+                    new[count] = pi * n + pj
+                    count += 1
+        front, new = new, front
+        size = count
+        if stop and dist[ui + R, uj + R] == k:
+            break
+
+
+@kernels.jit
+def _turns_kernel(open_, dist, last, turns):
+    """Lattice.turns_to's layer-by-layer minimum: moving along d onto a node one hop closer keeps
+    heading d; turning to d from the left or right costs 1, from behind 2."""
+    n = dist.shape[0]
+    big = 1 << 20
+    fwd = np.empty(4, dtype=np.int64)
+    for i in range(n):
+        for j in range(n):
+            if dist[i, j] == 0:
+                for d in range(4):
+                    turns[d, i, j] = 0
+    for k in range(1, last + 1):
+        for i in range(n):
+            for j in range(n):
+                if dist[i, j] != k:
+                    continue
+                for d in range(4):
+                    a, b = _neighbour(i, j, d)
+                    if 0 <= a < n and 0 <= b < n and open_[d, i, j] and dist[a, b] == k - 1:
+                        fwd[d] = turns[d, a, b]
+                    else:
+                        fwd[d] = big
+                for d in range(4):
+                    turns[d, i, j] = min(
+                        min(fwd[d], fwd[(d + 1) % 4] + 1), min(fwd[(d + 3) % 4] + 1, fwd[(d + 2) % 4] + 2)
+                    )
+
+
+def warm_up_kernels() -> None:
+    from avgen_perception.occupancy import OccupancyConfig
+
+    grid = OccupancyMap(OccupancyConfig(global_cells=64))
+    lattice = Lattice(grid, (0.0, 0.0, 0.0), PlannerConfig(lattice_radius=4))
+    lattice.reachable()
+    lattice.plan((0, 0), 0, (2, 1))
+    segments_free(grid, np.zeros((1, 2)), np.ones((1, 2)), PlannerConfig(), np.ones((1, 2)))
+
+
+kernels.register_warm_up(__name__, warm_up_kernels)

@@ -333,6 +333,16 @@ class AcousticScene:
         n = int(min(self.config.max_seconds, 1.2 * float(t60.max())) * fs) + 1
         seed = int.from_bytes(hashlib.sha256(f"{self.scene.scene_id}/{enc.key}".encode()).digest()[:8], "little")
         rng = np.random.default_rng(seed)
+        if kernels.compiled():
+            # one draw of all bands' noise is the same stream as the reference's band-by-band draws
+            noise = rng.standard_normal((len(BANDS), 2, n + 512))
+            sos = np.stack([_band_filter(band, fs) for band in BANDS])
+            t = np.arange(n) / fs
+            decay = np.stack([np.exp(-6.908 * t / t60_b) for t60_b in t60])
+            tail = np.empty((2, n), dtype=np.float32)
+            _tail_kernel(noise, sos, decay, tail)
+            self._tails[enc.key] = tail
+            return tail
         t = np.arange(n) / fs
         tail = np.zeros((2, n))
         for band, t60_b in zip(BANDS, t60, strict=True):
@@ -512,6 +522,58 @@ def _image_table(order: int) -> _ImageTable:
 
 
 _IMAGE_TABLES = {order: _image_table(order) for order in range(0, 5)}
+
+
+@kernels.jit
+def _tail_kernel(noise, sos, decay, out):
+    """AcousticScene.tail_template's reference between its noise draw and its decay envelopes
+    (both computed by NumPy as the reference does): per band the octave filter (second-order
+    sections, transposed direct form II as scipy.signal.sosfilt runs them; both ears in one loop)
+    over 512 + n samples, the first 512 dropped, unit RMS, times the band's decay; the sum per ear
+    scaled to unit energy. Sums run in order where NumPy sums pairwise: the last bits may differ."""
+    bands, _, total = noise.shape
+    n = out.shape[1]
+    acc = np.zeros((2, n))
+    y = np.empty((2, total))
+    for band in range(bands):
+        y[:, :] = noise[band]
+        for sec in range(sos.shape[1]):
+            b0, b1, b2 = sos[band, sec, 0], sos[band, sec, 1], sos[band, sec, 2]
+            a1, a2 = sos[band, sec, 4], sos[band, sec, 5]
+            z0l = z1l = z0r = z1r = 0.0
+            for k in range(total):
+                xl, xr = y[0, k], y[1, k]
+                vl = b0 * xl + z0l
+                vr = b0 * xr + z0r
+                z0l = b1 * xl - a1 * vl + z1l
+                z0r = b1 * xr - a1 * vr + z1r
+                z1l = b2 * xl - a2 * vl
+                z1r = b2 * xr - a2 * vr
+                y[0, k], y[1, k] = vl, vr
+        for e in range(2):
+            power = 0.0
+            for k in range(512, total):
+                power += y[e, k] * y[e, k]
+            rms = np.sqrt(power / n)
+            for k in range(n):
+                acc[e, k] += y[e, 512 + k] / rms * decay[band, k]
+    for e in range(2):
+        energy = 0.0
+        for k in range(n):
+            energy += acc[e, k] * acc[e, k]
+        norm = np.sqrt(energy)
+        for k in range(n):
+            out[e, k] = np.float32(acc[e, k] / norm)
+
+
+def warm_up_kernels() -> None:
+    noise = np.ones((1, 2, 520))
+    sos = np.zeros((1, 2, 6))
+    sos[0, :, [0, 3]] = 1.0
+    _tail_kernel(noise, sos, np.ones((1, 8)), np.empty((2, 8), dtype=np.float32))
+
+
+kernels.register_warm_up(__name__, warm_up_kernels)
 
 
 class BRIRModel:
