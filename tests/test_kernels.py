@@ -135,7 +135,9 @@ def test_brirs_and_steady_audio_agree_within_1e6_of_their_peak(library):
     count = 0
     for sid in HOMES:
         entry = library.get(sid)
-        model = BRIRModel(entry.scene, cache_size=0)
+        # one model per path: each generates its own reverberant tails (they are cached per model)
+        models = {mode: BRIRModel(entry.scene, cache_size=0) for mode in kernels.MODES}
+        model = models["reference"]
         nodes = entry.graph.positions
         source = nodes[rng.integers(len(nodes))]
         for x, y, yaw in random_poses(entry, rng, 90):
@@ -144,7 +146,11 @@ def test_brirs_and_steady_audio_agree_within_1e6_of_their_peak(library):
                 model.arrivals(source, listener)
             except SceneError:  # a pose inside a wall: both paths refuse it alike
                 continue
-            got, want = both(lambda m=model, s=source, li=listener, w=yaw: m.brir(s, li, w).data)
+            kernels.select("compiled")
+            got = models["compiled"].brir(source, listener, yaw).data
+            kernels.select("reference")
+            want = models["reference"].brir(source, listener, yaw).data
+            kernels.select(None)
             assert got.dtype == np.float32 and got.shape == want.shape
             peak = float(np.abs(want).max())
             assert np.abs(got.astype(np.float64) - want).max() <= 1e-6 * peak, f"{sid} {listener} {yaw}"
