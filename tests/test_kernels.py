@@ -215,3 +215,23 @@ def test_lattices_masks_and_plans_agree_exactly(library):
                 assert (a == b) if isinstance(b, list) or b is None else np.array_equal(a, b), sid
             checked += 1
     assert checked >= 240
+
+
+def test_portal_paths_agree_exactly(library):
+    """The sound's last bend seen from the listener (non-line-of-sight arrivals), its path length
+    and the rooms it crosses, from many listeners to one source per home."""
+    from avgen_sim.acoustics import AcousticScene
+
+    rng = np.random.default_rng(5)
+    count = 0
+    for sid in HOMES:
+        entry = library.get(sid)
+        acoustics = AcousticScene(entry.scene)
+        nodes = entry.graph.positions
+        source = nodes[rng.integers(len(nodes))]
+        for _ in range(90):
+            listener = nodes[rng.integers(len(nodes))]
+            got, want = both(acoustics.portal, source, listener)
+            assert np.array_equal(got[0], want[0]) and got[1:] == want[1:], f"{sid} {listener}"
+            count += 1
+    assert count >= 1000

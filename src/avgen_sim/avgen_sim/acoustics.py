@@ -41,7 +41,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from avgen_sim import kernels
 from avgen_sim.errors import SceneError
-from avgen_sim.geometry import Raster, rasterize, ray_box_intervals, segments_blocked
+from avgen_sim.geometry import Raster, rasterize, ray_box_intervals, segment_blocked, segments_blocked
 from avgen_sim.hrtf import SofaHRTF, SphericalHead, brir_kernel
 from avgen_sim.scene import FURNITURE, WALL, Scene
 
@@ -272,6 +272,17 @@ class AcousticScene:
                 f"no sound path from {tuple(np.round(source_xy, 2))} to "
                 f"{tuple(np.round(listener_xy, 2))} in scene {self.scene.scene_id}"
             )
+        if cell == fld.cell:  # the listener in the source's own cell: the sound comes straight from it
+            return np.asarray(source_xy, dtype=np.float64).copy(), 0.0, 1
+        if kernels.compiled():
+            out = np.empty(2)
+            (ox, oy), res = self.raster.origin, self.raster.resolution
+            k_cell, hops = _portal_kernel(
+                fld.pred, fld.cell, cell, self.raster.shape[1], ox, oy, res,
+                float(listener_xy[0]), float(listener_xy[1]), float(source_xy[0]), float(source_xy[1]),
+                self.walls, self._room_ids(), out,
+            )  # fmt: skip
+            return out, float(fld.dist[k_cell]) if k_cell >= 0 else 0.0, max(1, hops)
         chain = [cell]
         while chain[-1] != fld.cell and len(chain) < 100000:
             chain.append(int(fld.pred[chain[-1]]))
@@ -525,6 +536,47 @@ _IMAGE_TABLES = {order: _image_table(order) for order in range(0, 5)}
 
 
 @kernels.jit
+def _portal_kernel(pred, source_cell, cell, cols, ox, oy, res, lx, ly, sx, sy, walls, room_ids, out):
+    """AcousticScene.portal's reference from the listener's cell on: the predecessor chain to the
+    source's cell, its first point hidden from the listener (cell centres; the chain's ends are the
+    listener and the source themselves), the point before it (into ``out``) and the rooms entered.
+    Returns (the cell whose path length is the answer's, or -1 for the source itself, hops)."""
+    chain = np.empty(100000, dtype=np.int64)
+    chain[0] = cell
+    m = 1
+    while chain[m - 1] != source_cell and m < 100000:
+        chain[m] = pred[chain[m - 1]]
+        m += 1
+    first_hidden = m
+    for i in range(m):
+        if i == m - 1:
+            px, py = sx, sy
+        elif i == 0:
+            px, py = lx, ly
+        else:
+            px = ox + (chain[i] % cols + 0.5) * res
+            py = oy + (chain[i] // cols + 0.5) * res
+        if segment_blocked(lx, ly, px, py, walls):
+            first_hidden = i
+            break
+    k = max(1, first_hidden - 1)
+    if k == m - 1:
+        out[0], out[1] = sx, sy
+    else:
+        out[0] = ox + (chain[k] % cols + 0.5) * res
+        out[1] = oy + (chain[k] // cols + 0.5) * res
+    hops = 0
+    last = -1
+    for i in range(m):
+        room = room_ids[chain[i]]
+        if room >= 0:
+            if last >= 0 and room != last:
+                hops += 1
+            last = room
+    return (chain[k] if k < m - 1 else -1), hops
+
+
+@kernels.jit
 def _tail_kernel(noise, sos, decay, out):
     """AcousticScene.tail_template's reference between its noise draw and its decay envelopes
     (both computed by NumPy as the reference does): per band the octave filter (second-order
@@ -571,6 +623,9 @@ def warm_up_kernels() -> None:
     sos = np.zeros((1, 2, 6))
     sos[0, :, [0, 3]] = 1.0
     _tail_kernel(noise, sos, np.ones((1, 8)), np.empty((2, 8), dtype=np.float32))
+    pred = np.array([-9999, 0, 1], dtype=np.int32)
+    walls = np.array([[5.0, 5.0, 6.0, 6.0, 0.0, 3.0]])
+    _portal_kernel(pred, 0, 2, 3, 0.0, 0.0, 0.1, 0.25, 0.05, 0.05, 0.05, walls, np.zeros(3, np.int32), np.empty(2))
 
 
 kernels.register_warm_up(__name__, warm_up_kernels)

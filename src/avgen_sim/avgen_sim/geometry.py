@@ -186,21 +186,25 @@ def _ray_box_kernel(origins, dirs, boxes, t_enter, t_exit):
             )
 
 
+@kernels.helper
+def segment_blocked(px: float, py: float, qx: float, qy: float, boxes) -> bool:
+    """:func:`segments_blocked` for one segment, stopping at the first box it crosses."""
+    dx = qx - px
+    dy = qy - py
+    length = np.sqrt(dx * dx + dy * dy)
+    safe = length if length > 0 else 1.0
+    dx, dy = dx / safe, dy / safe
+    for k in range(boxes.shape[0]):
+        t0, t1 = slab(px, py, dx, dy, boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3])
+        if t1 >= max(t0, 0.0) and t0 <= length:
+            return True
+    return False
+
+
 @kernels.jit
 def _segments_kernel(p, q, boxes, out):
     for i in range(p.shape[0]):
-        dx = q[i, 0] - p[i, 0]
-        dy = q[i, 1] - p[i, 1]
-        length = np.sqrt(dx * dx + dy * dy)
-        safe = length if length > 0 else 1.0
-        dx, dy = dx / safe, dy / safe
-        blocked = False
-        for k in range(boxes.shape[0]):
-            t0, t1 = slab(p[i, 0], p[i, 1], dx, dy, boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3])
-            if t1 >= max(t0, 0.0) and t0 <= length:
-                blocked = True
-                break
-        out[i] = blocked
+        out[i] = segment_blocked(p[i, 0], p[i, 1], q[i, 0], q[i, 1], boxes)
 
 
 def warm_up_kernels() -> None:
