@@ -19,6 +19,10 @@ def test_benchmark_prints_json_figures():
     figures = json.loads(result.stdout)
     for key in ("steps_per_second", "depth_ms", "scene_build_ms", "steps_per_second_uncached"):
         assert figures[key] > 0
+        assert figures["reference"][key] > 0  # the reference path measured in the same run
+        assert figures["speedup"][key] > 0
+    assert figures["kernels"] == "compiled" and figures["kernel_warm_up_s"] >= 0
+    assert figures["speedup"]["depth_ms"] == round(figures["reference"]["depth_ms"] / figures["depth_ms"], 2)
 
 
 def test_show_scene_writes_a_png(tmp_path):

@@ -11,7 +11,10 @@
   warm cache (the same episodes and actions replayed); ``audio_steps_per_second_cold`` the
   first pass, where every new pose renders its BRIR, audio and features.
 
-Runs pinned to one CPU core unless ``--all-cores``.
+Every figure is measured on the compiled kernels and then on the NumPy reference path in the same
+run (:mod:`avgen_sim.kernels`): ``reference`` holds the reference figures and ``speedup`` the
+ratios (times: reference / compiled; rates: compiled / reference). ``--kernels compiled`` or
+``reference`` measures one path only. Runs pinned to one CPU core unless ``--all-cores``.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import time
 
 import numpy as np
 
-from avgen_sim import machine, sounds
+from avgen_sim import kernels, machine, sounds
 from avgen_sim.acoustics import BRIRModel
 from avgen_sim.audio import AudioRenderer
 from avgen_sim.cli import pin_to_one_core, tool
@@ -122,12 +125,44 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=300, help="timed batched steps (default 300)")
     p.add_argument("--all-cores", action="store_true", help="do not pin to one CPU core")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (for tests)")
+    p.add_argument(
+        "--kernels",
+        choices=["both", *kernels.MODES],
+        default="both",
+        help="measure the compiled kernels and the NumPy reference path and compare them (both, the default), "
+        "or one of them",
+    )
     args = p.parse_args(argv)
     cpu = None if args.all_cores else pin_to_one_core()
-    library = SceneLibrary()
-    steps = 30 if args.quick else args.steps
     result: dict = {"machine": machine.describe(), "pinned_cpu": cpu, "envs": args.envs}
-    result["scene_build_ms"] = round(bench_scene_build(3 if args.quick else 10), 2)
+    modes = ["compiled", "reference"] if args.kernels == "both" else [args.kernels]
+    figures = []
+    for mode in modes:
+        kernels.select(mode)
+        t0 = time.perf_counter()
+        kernels.warm_up()
+        compile_s = time.perf_counter() - t0
+        figures.append(_figures(SceneLibrary(), args))  # a fresh library: no cache carried over
+        if mode == "compiled":
+            figures[-1]["kernel_warm_up_s"] = round(compile_s, 2)
+    kernels.select(None)
+    result["kernels"] = modes[0]
+    result.update(figures[0])
+    if len(figures) == 2:
+        result["reference"] = ref = figures[1]
+        rates = {k for k in ref if "per_second" in k}
+        result["speedup"] = {
+            k: round(figures[0][k] / ref[k] if k in rates else ref[k] / figures[0][k], 2)
+            for k in ref
+            if isinstance(ref[k], float) and figures[0][k] > 0
+        }
+    print(json.dumps(result, indent=1))
+    return 0
+
+
+def _figures(library: SceneLibrary, args: argparse.Namespace) -> dict:
+    steps = 30 if args.quick else args.steps
+    result: dict = {"scene_build_ms": round(bench_scene_build(3 if args.quick else 10), 2)}
     result["depth_ms"] = round(bench_depth(library, 30 if args.quick else 300), 3)
     sps, stats = bench_steps(library, args.envs, steps, 4096, warmup=50 if args.quick else 400)
     result["steps_per_second"] = round(sps, 1)
@@ -140,8 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     warm, cold = bench_audio_steps(library, args.envs, 20 if args.quick else 150)
     result["audio_steps_per_second"] = round(warm, 1)
     result["audio_steps_per_second_cold"] = round(cold, 1)
-    print(json.dumps(result, indent=1))
-    return 0
+    return result
 
 
 if __name__ == "__main__":
