@@ -217,6 +217,32 @@ def test_lattices_masks_and_plans_agree_exactly(library):
     assert checked >= 240
 
 
+def test_arrivals_agree_exactly(library):
+    """Every discrete arrival (direct or diffracted path, image sources with their wall and leg
+    tests) and the reverberant energy, from many listeners in and out of the source's sight."""
+    from avgen_sim.acoustics import AcousticScene
+
+    rng = np.random.default_rng(6)
+    count = 0
+    for sid in HOMES:
+        entry = library.get(sid)
+        acoustics = AcousticScene(entry.scene)
+        nodes = entry.graph.positions
+        source = nodes[rng.integers(len(nodes))]
+        for _ in range(90):
+            listener = nodes[rng.integers(len(nodes))]
+            got, want = both(acoustics.arrivals, source, listener)
+            for field in ("times", "amplitudes", "directions", "lowpass"):
+                assert np.array_equal(getattr(got, field), getattr(want, field)), f"{sid} {listener} {field}"
+            assert (got.line_of_sight, got.path_length, got.reverb_energy) == (
+                want.line_of_sight,
+                want.path_length,
+                want.reverb_energy,
+            )
+            count += 1
+    assert count >= 1000
+
+
 def test_portal_paths_agree_exactly(library):
     """The sound's last bend seen from the listener (non-line-of-sight arrivals), its path length
     and the rooms it crosses, from many listeners to one source per home."""

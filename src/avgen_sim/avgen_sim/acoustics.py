@@ -459,8 +459,17 @@ class AcousticScene:
         r_hi = np.array([r_wall, r_wall, np.sqrt(1 - np.mean(m.ceiling[2:5]))])
         lo = np.array([enc.x0, enc.y0, 0.0])
         hi = np.array([enc.x1, enc.y1, enc.height])
-        pos = tab.a * src + tab.b_lo * lo + tab.b_hi * hi
         amps = np.prod(r_lo**tab.n_lo * r_hi**tab.n_hi, axis=1)
+        if kernels.compiled():
+            pos = np.empty(tab.a.shape)
+            keep = np.empty(len(pos), dtype=np.bool_)
+            _images_kernel(
+                tab.a, tab.b_lo, tab.b_hi, tab.first_hi_side, tab.first_lo_side, tab.first, tab.first_axis,
+                tab.first_hi, np.asarray(src, dtype=np.float64), np.asarray(listener[:2], dtype=np.float64),
+                lo, hi, self.walls, pos, keep,
+            )  # fmt: skip
+            return pos[keep], amps[keep]
+        pos = tab.a * src + tab.b_lo * lo + tab.b_hi * hi
         # A source outside the room (sound coming in through a door) cannot first reflect off the
         # wall it is behind: drop images whose first reflection is on that side.
         margin = 0.15
@@ -533,6 +542,47 @@ def _image_table(order: int) -> _ImageTable:
 
 
 _IMAGE_TABLES = {order: _image_table(order) for order in range(0, 5)}
+
+
+@kernels.jit
+def _images_kernel(a, b_lo, b_hi, hi_side, lo_side, first, first_axis, first_hi, src, lis, lo, hi, walls, pos, keep):
+    """AcousticScene._images' reference per image: its position, the first-reflection side rule
+    for a source outside the room, and for first-order wall images the reflection point on a wall
+    (not in a door gap) with both legs unobstructed."""
+    margin = 0.15
+    for m in range(a.shape[0]):
+        kept = True
+        for ax in range(3):
+            pos[m, ax] = a[m, ax] * src[ax] + b_lo[m, ax] * lo[ax] + b_hi[m, ax] * hi[ax]
+            if (src[ax] > hi[ax] + margin and hi_side[m, ax]) or (src[ax] < lo[ax] - margin and lo_side[m, ax]):
+                kept = False
+        keep[m] = kept
+    for f in range(first.shape[0]):
+        m, ax = first[f], first_axis[f]
+        plane = hi[ax] if first_hi[f] else lo[ax]
+        outward = 1.0 if first_hi[f] else -1.0
+        denom = pos[m, ax] - lis[ax]
+        t = (plane - lis[ax]) / (denom if abs(denom) > 1e-12 else 1e-12)
+        t = min(max(t, 0.0), 1.0)
+        point = np.empty(2)
+        for c in range(2):
+            point[c] = lis[c] + (pos[m, c] - lis[c]) * t
+        probe_x, probe_y = point[0], point[1]
+        if ax == 0:
+            probe_x += 0.06 * outward
+        else:
+            probe_y += 0.06 * outward
+        backed = False
+        for w in range(walls.shape[0]):
+            if walls[w, 0] <= probe_x <= walls[w, 2] and walls[w, 1] <= probe_y <= walls[w, 3]:
+                backed = True
+                break
+        point[ax] -= 0.02 * outward
+        keep[m] = (
+            backed
+            and not segment_blocked(src[0], src[1], point[0], point[1], walls)
+            and not segment_blocked(lis[0], lis[1], point[0], point[1], walls)
+        )
 
 
 @kernels.jit
