@@ -16,8 +16,11 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import struct
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -32,7 +35,7 @@ from avgen_bringup.timing import STAGES, stage_latencies, steps_per_second
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, Waypoint
 from avgen_msgs.srv import ResetEpisode
 from avgen_policy.checkpoint import load
-from avgen_sim import machine
+from avgen_sim import kernels, machine
 from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS
 from avgen_sim.errors import AvgenError
@@ -113,14 +116,67 @@ def main(argv: list[str] | None = None) -> int:
         "--param", action="append", default=[], metavar="NODE:NAME=VALUE", help="override a node parameter (repeatable)"
     )
     p.add_argument("--json", help="also write the JSON here")
+    p.add_argument(
+        "--kernels",
+        choices=["both", *kernels.MODES],
+        default="both",
+        help="the nodes' simulation kernels: compiled, then the NumPy reference path in a second run, compared "
+        "(both, the default), or one of them",
+    )
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     if args.episodes < 1:
         raise AvgenError("--episodes must be at least 1")
+    out = Path(args.out or f"runs/benchmark-{time.strftime('%Y%m%d-%H%M%S')}")
+    result = measure(args, "compiled" if args.kernels == "both" else args.kernels, out)
+    if args.kernels == "both":
+        # the reference run in a process of its own: a fresh ROS context and fresh nodes
+        with tempfile.TemporaryDirectory() as tmp:
+            given = list(argv if argv is not None else sys.argv[1:])
+            for flag in ("--kernels", "--json", "--out"):
+                given = _without(given, flag)
+            again = [*given, "--kernels", "reference", "--json", f"{tmp}/r.json", "--out", str(out / "reference")]
+            done = subprocess.run([sys.executable, "-m", "avgen_bringup.benchmark", *again], stdout=subprocess.DEVNULL)
+            if done.returncode != 0:
+                raise AvgenError("the reference-path run of the benchmark failed (its errors are above)")
+            ref = json.loads(Path(f"{tmp}/r.json").read_text())
+        keep = ("loop_steps_per_second", "episode_steps_per_second", "p99_latency_ms", "p50_latency_ms", "episodes")
+        result["reference"] = {k: ref[k] for k in keep}
+        result["speedup"] = {
+            "loop_steps_per_second": _ratio(result["loop_steps_per_second"], ref["loop_steps_per_second"]),
+            "episode_steps_per_second": _ratio(result["episode_steps_per_second"], ref["episode_steps_per_second"]),
+            "p99_latency_ms": _ratio(ref["p99_latency_ms"], result["p99_latency_ms"]),
+        }
+    text = json.dumps(result, indent=1)
+    print(text)
+    if args.json:
+        Path(args.json).write_text(text + "\n")
+    return 0
+
+
+def _without(argv: list[str], flag: str) -> list[str]:
+    """``argv`` without ``flag`` and its value (either ``--flag V`` or ``--flag=V``)."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == flag:
+            skip = True
+        elif not a.startswith(flag + "="):
+            out.append(a)
+    return out
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return round(a / b, 2) if a and b else None
+
+
+def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
+    """One timed run of the five node processes, their kernels set to ``kernel_mode``, logs in ``out``."""
+    os.environ[kernels.ENV_VAR] = kernel_mode  # the nodes inherit this process's environment
     overrides = parse_overrides([*args.param, f"sim_node:sim.max_steps={args.max_steps}"])
     _, config = load(args.checkpoint)
     waypoints = config.agent != "av_nav"
-    out = Path(args.out or f"runs/benchmark-{time.strftime('%Y%m%d-%H%M%S')}")
     config_dir = Path(get_package_share_directory("avgen_bringup")) / "config"
     supervisor = Supervisor(node_specs(args.checkpoint, config_dir, waypoints, overrides), out / "logs")
     client = None
@@ -171,13 +227,10 @@ def main(argv: list[str] | None = None) -> int:
         "stages": stages,
         "stage_definitions": {k: {"from": list(v[0]), "to": v[1]} for k, v in STAGES.items() if k in stages},
         "restarts": supervisor.events,
+        "kernels": kernel_mode,
         "machine": machine.describe(),
     }
-    text = json.dumps(result, indent=1)
-    print(text)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    return 0
+    return result
 
 
 if __name__ == "__main__":

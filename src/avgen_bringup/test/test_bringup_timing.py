@@ -73,3 +73,13 @@ def test_param_overrides() -> None:
         parse_overrides(["sim_node.max_steps=5"])
     with pytest.raises(AvgenError, match="unknown node 'planner'"):
         parse_overrides(["planner:x=1"])
+
+
+def test_the_reference_run_gets_the_users_arguments_without_the_run_specific_ones():
+    from avgen_bringup.benchmark import _ratio, _without
+
+    argv = ["--checkpoint", "av_wan", "--json", "x.json", "--kernels=both", "--episodes", "2", "--out", "o"]
+    for flag in ("--kernels", "--json", "--out"):
+        argv = _without(argv, flag)
+    assert argv == ["--checkpoint", "av_wan", "--episodes", "2"]
+    assert _ratio(100.0, 40.0) == 2.5 and _ratio(None, 4.0) is None and _ratio(3.0, 0.0) is None
