@@ -240,7 +240,9 @@ class AcousticScene:
             self._fields.move_to_end(key)
             return self._fields[key]
         cell = self._cell(source_xy)
-        dist, pred = dijkstra(self._grid_graph(), directed=False, indices=cell, return_predecessors=True)
+        # The grid graph holds every edge both ways, so the directed search is the undirected one
+        # (the same distances and predecessors) without scipy's per-call transpose of the graph.
+        dist, pred = dijkstra(self._grid_graph(), directed=True, indices=cell, return_predecessors=True)
         fld = _SourceField(dist.astype(np.float32), pred.astype(np.int32), cell)
         self._fields[key] = fld
         if len(self._fields) > 8:  # one per episode in flight in this scene

@@ -267,13 +267,13 @@ def brir_kernel(
                 if diffracted:
                     trains[2, e, n] += tap * w2
                     trains[3, e, n] += tap * w3
-    y = np.zeros((2, length))
+    y = np.zeros((2, early_n))  # the early part in float64; the tail is added sample by sample below
     x = np.empty(early_n)
     low = np.empty(early_n)
     for e in range(2):
         for n in range(early_n):
             x[n] = trains[0, e, n] - trains[1, e, n]
-        _first_order(b, a, x, y[e, :early_n], False)
+        _first_order(b, a, x, y[e], False)
         for n in range(early_n):
             y[e, n] += trains[1, e, n]
         if diffracted:
@@ -282,18 +282,18 @@ def brir_kernel(
             _first_order(b, a, x, low, False)
             for n in range(early_n):
                 low[n] += trains[3, e, n]
-            _first_order(db, da, low, y[e, :early_n], True)
-    if tail.shape[1] > 0 and onset < length:
-        count = min(tail.shape[1], length - onset)
-        for e in range(2):
-            for n in range(count):
-                v = np.float64(tail[e, n]) * tail_gain
-                if n < fade:
-                    v *= n * (1.0 / fade)
-                y[e, onset + n] += v
+            _first_order(db, da, low, y[e], True)
+    count = min(tail.shape[1], length - onset) if onset < length else 0
     for e in range(2):
         for n in range(length):
-            out[e, n] = np.float32(y[e, n])
+            v = y[e, n] if n < early_n else 0.0
+            k = n - onset
+            if 0 <= k < count:
+                t = np.float64(tail[e, k]) * tail_gain
+                if k < fade:  # np.linspace(0, 1, fade, endpoint=False)[k]
+                    t *= k * (1.0 / fade)
+                v += t
+            out[e, n] = np.float32(v)
 
 
 def warm_up_kernels() -> None:

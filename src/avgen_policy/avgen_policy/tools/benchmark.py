@@ -92,7 +92,10 @@ def _measure(
     t_kernels = time.monotonic()
     kernels.warm_up()
     t_kernels = time.monotonic() - t_kernels
-    overrides = {"train": {"val_every": 10**9, "checkpoint_every": 10**9}, **weights_overrides(name, preset, weights)}
+    overrides = {
+        "train": {"val_every": 10**9, "checkpoint_every": 10**9, "kernels": kernel_mode},
+        **weights_overrides(name, preset, weights),
+    }
     cfg = load_config(name, preset, overrides)
     with tempfile.TemporaryDirectory() as tmp:
         # the trainer's progress bar (process 0, on stderr), one per phase
