@@ -201,6 +201,23 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
         "(the reward of the episodes of process 0)" in md
     )
     assert_clear_failure(run("ship_model", "--run", str(tmp_path / "nothing"), "--name", "x"), "no best.pt or last.pt")
+    # --reevaluate: the card's evaluation on more episodes; the weights and the rest as shipped
+    weights = (tmp_path / "tiny.pt").read_bytes()
+    r = run("ship_model", "--reevaluate", "tiny", "--episodes", "3", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    again = json.loads((tmp_path / "tiny.json").read_text())
+    assert (tmp_path / "tiny.pt").read_bytes() == weights
+    for m in again["evaluation"].values():
+        assert m["episodes"] == 3 and m["wall_s"] > 0
+    assert again["provenance"] == card["provenance"] and again["config"] == card["config"]
+    assert again["commands"][0] == card["commands"][0]
+    assert "ros2 run avgen_policy ship_model --reevaluate tiny --episodes 3" in again["commands"]
+    assert sum(" evaluate " in c for c in again["commands"]) == 2  # the old evaluate lines replaced, not added to
+    assert "| test_unheard | 3 |" in (tmp_path / "tiny.md").read_text()
+    assert_clear_failure(run("ship_model", "--reevaluate", "nope", "--out", str(tmp_path)), "no shipped model 'nope'")
+    assert_clear_failure(
+        run("ship_model", "--reevaluate", "tiny", "--name", "tiny", "--out", str(tmp_path)), "takes the shipped"
+    )
 
 
 @pytest.mark.parametrize(

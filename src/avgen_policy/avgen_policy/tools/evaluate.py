@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from multiprocessing import get_context
 from pathlib import Path
 
 from avgen_policy.checkpoint import load_policy
 from avgen_policy.devices import resolve_device
 from avgen_policy.evaluation import REFERENCE_AGENTS, draw_trajectories, evaluate, markdown_table, report, with_sounds
-from avgen_sim import sounds
+from avgen_sim import kernels, machine, sounds
 from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS, EpisodeSampler, load_split
 from avgen_sim.errors import AvgenError
@@ -114,6 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         raise AvgenError("no episodes to evaluate")
     nproc = max(1, min(args.nproc, len(episodes)))
     chunks = [episodes[i::nproc] for i in range(nproc)]
+    started = time.monotonic()
     if nproc == 1:
         results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device, args.goal_greedy))]
     else:
@@ -135,8 +137,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.goal_greedy:
         name += ", goal-greedy"
     result = report(rows, name, split_label)
+    result["wall_s"] = round(time.monotonic() - started, 1)
+    result["nproc"] = nproc
+    result["kernels"] = kernels.mode()
+    result["machine"] = machine.describe()
     table = markdown_table([result])
     print(table)
+    print(
+        f"{len(rows)} episodes in {result['wall_s']:.0f} s with {nproc} process{'es' if nproc > 1 else ''} "
+        f"({kernels.mode()} kernels, {machine.cpu_model()})"
+    )
     if args.json:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,11 @@ folder (default: avgen_policy/models/ of the source tree):
   <name>.pt    weights + config + provenance (loads with torch.load(weights_only=True))
   <name>.json  the model card: config, seed, source run, wall time, decisions, metrics with 95 % CIs
   <name>.md    the same for humans, with the commands that reproduce every number
+
+  ros2 run avgen_policy ship_model --reevaluate av_gen --episodes 1000 --nproc 2
+
+re-evaluates a shipped model on the first N episodes of each test split and rewrites the
+evaluation (and its commands) of its card; the weights and everything else stay as shipped.
 """
 
 from __future__ import annotations
@@ -204,6 +209,8 @@ def markdown(card: dict) -> str:
             f"{cell('distance_to_goal', 1.0, 2)} |"
         )
     lines += ["", "95 % intervals: Wilson for SR, bootstrap for the others."]
+    if card.get("evaluated_at"):
+        lines[-1] += f" Evaluated {card['evaluated_at']} on {card['evaluation_machine']}."
     if card.get("departures"):
         lines += ["", "Departures from the thesis (the config's `paper` preset -> this model):", ""]
         lines += [f"- `{d}`" for d in card["departures"]]
@@ -232,8 +239,14 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--run", required=True, type=Path, help="training run folder (holds best.pt / last.pt)")
-    p.add_argument("--name", required=True, help="model name, e.g. av_gen")
+    p.add_argument("--run", type=Path, help="training run folder (holds best.pt / last.pt)")
+    p.add_argument("--name", help="model name, e.g. av_gen")
+    p.add_argument(
+        "--reevaluate",
+        metavar="NAME",
+        help="re-evaluate the shipped model NAME on --episodes of each test split and rewrite its card's "
+        "evaluation (nothing else changes; no --run or --name)",
+    )
     p.add_argument("--episodes", type=int, default=200, help="first N episodes of each test split (default 200)")
     p.add_argument("--nproc", type=int, default=1, help="evaluation processes")
     p.add_argument(
@@ -244,6 +257,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--out", type=Path, default=SOURCE_MODELS, help=f"model folder (default {SOURCE_MODELS})")
     args = p.parse_args(argv)
+    if args.reevaluate:
+        if args.run or args.name:
+            raise AvgenError("--reevaluate takes the shipped model's name alone (no --run or --name)")
+        return reevaluate(args.reevaluate, args.out, args.episodes, args.nproc)
+    if args.run is None or args.name is None:
+        raise AvgenError("ship_model needs --run and --name (or --reevaluate NAME)")
     if not args.name.isidentifier():
         raise AvgenError(f"--name must be a plain identifier such as av_gen, got {args.name!r}")
     source = pick_checkpoint(args.run, args.checkpoint)
@@ -251,28 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     payload = shipped_payload(data, source)
     args.out.mkdir(parents=True, exist_ok=True)
     model_path = checkpoint.save(args.out / f"{args.name}.pt", payload)
-    evaluation = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        for split in SPLITS:
-            out = Path(tmp) / f"{split}.json"
-            rc = evaluate_tool.main(
-                [
-                    "--checkpoint",
-                    str(model_path),
-                    "--split",
-                    split,
-                    "--episodes",
-                    str(args.episodes),
-                    "--nproc",
-                    str(args.nproc),
-                    "--json",
-                    str(out),
-                ]
-            )
-            if rc:
-                raise AvgenError(f"evaluating {model_path} on {split} failed (exit {rc})")
-            result = json.loads(out.read_text())
-            evaluation[split] = {k: result[k] for k in ("episodes", "sr", "spl", "sna", "soft_spl", "distance_to_goal")}
+    evaluation = evaluate_splits(model_path, args.episodes, args.nproc)
     preset = "cpu" if config.model.hidden <= 128 else "paper"
     card = {
         "name": args.name,
@@ -293,11 +291,7 @@ def main(argv: list[str] | None = None) -> int:
             *train_commands(args.run, config.name, preset, payload["provenance"]["seed"]),
             f"ros2 run avgen_policy ship_model --run {args.run} --name {args.name} --episodes {args.episodes}"
             + (f" --checkpoint {args.checkpoint}" if args.checkpoint != "best" else ""),
-            *(
-                f"ros2 run avgen_policy evaluate --checkpoint {args.name} --split {s} --episodes {args.episodes} "
-                f"--json results/{args.name}_{s}.json"
-                for s in SPLITS
-            ),
+            *evaluate_commands(args.name, args.episodes),
         ],
         "shipped_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
@@ -305,6 +299,54 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / f"{args.name}.md").write_text(markdown(card))
     print(markdown(card))
     print(f"wrote {model_path}, {args.out / f'{args.name}.json'}, {args.out / f'{args.name}.md'}")
+    return 0
+
+
+def evaluate_splits(model_path: Path, episodes: int, nproc: int) -> dict:
+    """The model's metrics with 95 % CIs on the first ``episodes`` of each test split."""
+    evaluation = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for split in SPLITS:
+            out = Path(tmp) / f"{split}.json"
+            argv = ["--checkpoint", str(model_path), "--split", split, "--episodes", str(episodes)]
+            rc = evaluate_tool.main([*argv, "--nproc", str(nproc), "--json", str(out)])
+            if rc:
+                raise AvgenError(f"evaluating {model_path} on {split} failed (exit {rc})")
+            result = json.loads(out.read_text())
+            keep = ("episodes", "sr", "spl", "sna", "soft_spl", "distance_to_goal", "wall_s")
+            evaluation[split] = {k: result[k] for k in keep if k in result}
+    return evaluation
+
+
+def evaluate_commands(name: str, episodes: int) -> list[str]:
+    return [
+        f"ros2 run avgen_policy evaluate --checkpoint {name} --split {s} --episodes {episodes} "
+        f"--json results/{name}_{s}.json"
+        for s in SPLITS
+    ]
+
+
+def reevaluate(name: str, folder: Path, episodes: int, nproc: int) -> int:
+    """Rewrite shipped model ``name``'s evaluation (and the commands that give it) in its card."""
+    card_path = folder / f"{name}.json"
+    model_path = folder / f"{name}.pt"
+    if not card_path.exists() or not model_path.exists():
+        shipped = sorted(p.stem for p in folder.glob("*.pt"))
+        raise AvgenError(f"no shipped model '{name}' in {folder} (there: {', '.join(shipped) or 'none'})")
+    card = json.loads(card_path.read_text())
+    card["evaluation"] = evaluate_splits(model_path, episodes, nproc)
+    kept = [c for c in card["commands"] if " evaluate " not in c and "--reevaluate" not in c]
+    card["commands"] = [
+        *kept,
+        f"ros2 run avgen_policy ship_model --reevaluate {name} --episodes {episodes}",
+        *evaluate_commands(name, episodes),
+    ]
+    card["evaluated_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    card["evaluation_machine"] = f"{machine.cpu_model()}, {os.cpu_count()} cores"
+    card_path.write_text(json.dumps(card, indent=1) + "\n")
+    (folder / f"{name}.md").write_text(markdown(card))
+    print(markdown(card))
+    print(f"rewrote the evaluation of {card_path} and {folder / f'{name}.md'}")
     return 0
 
 
