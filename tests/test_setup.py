@@ -20,7 +20,10 @@ def _work_marks() -> dict[str, int]:
     requirements stamp, colcon's build stamp and its log folder."""
     site = next((ROOT / ".venv/lib").glob("python3.11/site-packages"))
     paths = [site, ROOT / ".venv/.avgen-requirements.sha256", ROOT / "install/.avgen-build.sha256", ROOT / "log"]
-    return {str(p): p.stat().st_mtime_ns for p in paths}
+    marks = {str(p): p.stat().st_mtime_ns for p in paths}
+    # Numba's kernel cache (index and code files beside the sources): a warm set-up only loads it
+    marks.update({str(p): p.stat().st_mtime_ns for p in (ROOT / "src").rglob("__pycache__/*.nb[ic]")})
+    return marks
 
 
 def test_second_setup_does_nothing():
@@ -32,11 +35,12 @@ def test_second_setup_does_nothing():
     )
     assert result.returncode == 0, result.stdout + result.stderr
     lines = [line for line in result.stdout.splitlines() if line.startswith("setup: [")]
-    assert len(lines) == 5
+    assert len(lines) == 6
     assert "(exists)" in lines[1]
     assert "(up to date)" in lines[2]
     assert "(nothing to rewrite)" in lines[3]
     assert "(up to date)" in lines[4]
+    assert "compiled kernels ... ok (" in lines[5]
     assert _work_marks() == before, "a warm set-up reinstalled or rebuilt something"
 
 

@@ -15,7 +15,7 @@ PY="${AVGEN_PYTHON:-python3.11}"
 VENV="${AVGEN_VENV:-$ROOT/.venv}"
 REQ="${AVGEN_REQUIREMENTS:-$ROOT/requirements.txt}"
 LOGDIR="$VENV/setup-logs"
-TOTAL=5
+TOTAL=6
 [ "${AVGEN_SKIP_BUILD:-0}" = 1 ] && TOTAL=4
 N=0
 START=$(date +%s%N)
@@ -99,6 +99,17 @@ else
   fi
   printf '%s\n' "$build_hash" >"$bstamp"
   ok
+fi
+
+# 6. compiled kernels --------------------------------------------------------------------------
+step "compiled kernels"
+# Numba compiles each kernel once per machine and caches it beside the sources; doing it here keeps
+# that out of the first node, training or test. Idempotent: a warm cache loads in about a second.
+klog="$LOGDIR/kernels.log"
+if (cd "$ROOT" && "$ROOT/tools/run" ros2 run avgen_bringup kernels >"$klog" 2>&1); then
+  ok "ok ($(grep -m1 '"total_s"' "$klog" | tr -dc '0-9.') s)"
+else
+  fail "the compiled kernels did not build: $(grep -m1 -iE 'error' "$klog" | sed 's/^ *//') (full log: $klog; AVGEN_KERNELS=reference runs without them)"
 fi
 
 printf 'setup: done in %s s; enter the ROS shell with: source %s/activate\n' "$(elapsed)" "$ROOT"

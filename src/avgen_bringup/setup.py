@@ -24,6 +24,7 @@ setup(
             "doctor = avgen_bringup.doctor:main",
             "stack = avgen_bringup.stack:main",
             "benchmark = avgen_bringup.benchmark:main",
+            "kernels = avgen_bringup.kernels:main",
             "replay = avgen_bringup.replay:main",
         ],
     },
