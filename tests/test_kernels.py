@@ -46,6 +46,13 @@ def library() -> SceneLibrary:
     return SceneLibrary()
 
 
+@pytest.fixture(autouse=True)
+def _kernels_follow_the_environment_after_each_test():
+    """A failing test must not leave its path selected for the tests after it on this worker."""
+    yield
+    kernels.select(None)
+
+
 def random_poses(entry, rng, n: int) -> np.ndarray:
     """(n, 3) poses near navigable nodes, a fifth of them facing an axis (rays parallel to walls)."""
     nodes = entry.graph.positions[rng.integers(len(entry.graph.positions), size=n)]
@@ -89,6 +96,11 @@ def test_slab_tests_and_segments_agree_exactly():
     got, want = both(segments_blocked, origins, ends, boxes)
     assert got.dtype == want.dtype == bool and np.array_equal(got, want)
     assert 0.2 < want.mean() < 0.95  # both outcomes are exercised
+    got, want = both(segments_blocked, origins[:1], ends, boxes)  # one start, many ends (goal_in_sight's use)
+    assert got.shape == want.shape == (3000,) and np.array_equal(got, want)
+    kernels.select("compiled")
+    with pytest.raises(ValueError, match="3 origins for 5 rays"):
+        ray_box_intervals(origins[:3], dirs[:5], boxes)
 
 
 def test_depth_images_agree_exactly_in_homes_and_real_maps(library):
@@ -107,31 +119,33 @@ def test_depth_images_agree_exactly_in_homes_and_real_maps(library):
     assert count >= 1200
 
 
-@pytest.mark.parametrize("fusion", ["average", "max"])
-def test_occupancy_grids_agree_exactly(library, fusion):
+@pytest.mark.parametrize(("fusion", "stride", "cells"), [("average", 1, 400), ("max", 1, 400), ("average", 2, 60)])
+def test_occupancy_grids_agree_exactly(library, fusion, stride, cells):
+    """Both fusions, every pixel or every other one, and a grid small enough that views fall off it."""
     rng = np.random.default_rng(2)
     for sid in HOMES[:6]:
         entry = library.get(sid)
-        maps = {m: OccupancyMap(OccupancyConfig(fusion=fusion)) for m in kernels.MODES}
+        cfg = OccupancyConfig(fusion=fusion, pixel_stride=stride, global_cells=cells)
+        maps = {m: OccupancyMap(cfg) for m in kernels.MODES}
         origin = entry.graph.positions[0]
         for i, (x, y, yaw) in enumerate(random_poses(entry, rng, 60)):
             depth = entry.depth.render(x, y, yaw)
             if i % 5 == 0:  # invalid pixels: NaN, no return, too close
                 depth[rng.integers(128, size=40), rng.integers(128, size=40)] = [np.nan, np.inf, -np.inf, 0.0] * 10
             pose = (x - origin[0], y - origin[1], yaw)
+            image = depth[..., None] if i % 7 == 3 else depth.astype(np.float64) if i % 7 == 5 else depth
             for mode, grid in maps.items():
                 kernels.select(mode)
-                grid.update(depth, pose)
+                grid.update(image, pose)
         kernels.select(None)
         a, b = maps["compiled"], maps["reference"]
         assert a.updates == b.updates == 60
         assert np.array_equal(a.grid, b.grid), sid
-        assert (a.explored > 0).sum() > 500
+        assert (a.explored > 0).sum() > (500 if cells == 400 else 100)
 
 
 def test_brirs_and_steady_audio_agree_within_1e6_of_their_peak(library):
     rng = np.random.default_rng(3)
-    audio = AudioRenderer(brir_cache=0, audio_cache=0)
     count = 0
     for sid in HOMES:
         entry = library.get(sid)
@@ -143,6 +157,7 @@ def test_brirs_and_steady_audio_agree_within_1e6_of_their_peak(library):
         for x, y, yaw in random_poses(entry, rng, 90):
             listener = nodes[rng.integers(len(nodes))] if count % 3 == 0 else np.array([x, y])
             try:
+                kernels.select("reference")
                 model.arrivals(source, listener)
             except SceneError:  # a pose inside a wall: both paths refuse it alike
                 continue
@@ -164,15 +179,17 @@ def test_brirs_and_steady_audio_agree_within_1e6_of_their_peak(library):
 
     resolved = Resolved()
     resolved.entry = entry
-    resolved.episode = type("Ep", (), {"goal": entry.graph.positions[3], "sound_id": audio.bank.ids()[0]})()
+    sound = AudioRenderer().bank.ids()[0]
+    resolved.episode = type("Ep", (), {"goal": entry.graph.positions[3], "sound_id": sound})()
+    renderers = {mode: AudioRenderer(brir_cache=0, audio_cache=0) for mode in kernels.MODES}  # nothing shared
     for _x, _y, yaw in random_poses(entry, rng, 40):
         listener = entry.graph.positions[rng.integers(len(entry.graph.positions))]
-
-        def heard(listener=listener, yaw=yaw):
-            audio.begin_episode(0, resolved)  # a fresh clip spectrum on each path
-            return audio.heard(0, listener, yaw, 0)
-
-        got, want = both(heard)
+        heard = {}
+        for mode, renderer in renderers.items():
+            kernels.select(mode)
+            renderer.begin_episode(0, resolved)
+            heard[mode] = renderer.heard(0, listener, yaw, 0)
+        got, want = heard["compiled"], heard["reference"]
         assert np.abs(got.astype(np.float64) - want).max() <= 1e-6 * float(np.abs(want).max())
 
 

@@ -20,10 +20,8 @@ def _work_marks() -> dict[str, int]:
     requirements stamp, colcon's build stamp and its log folder."""
     site = next((ROOT / ".venv/lib").glob("python3.11/site-packages"))
     paths = [site, ROOT / ".venv/.avgen-requirements.sha256", ROOT / "install/.avgen-build.sha256", ROOT / "log"]
-    marks = {str(p): p.stat().st_mtime_ns for p in paths}
-    # Numba's kernel cache (index and code files beside the sources): a warm set-up only loads it
-    marks.update({str(p): p.stat().st_mtime_ns for p in (ROOT / "src").rglob("__pycache__/*.nb[ic]")})
-    return marks
+    # (Numba's kernel cache is left out: a test worker may add a specialisation to it meanwhile.)
+    return {str(p): p.stat().st_mtime_ns for p in paths}
 
 
 def test_second_setup_does_nothing():

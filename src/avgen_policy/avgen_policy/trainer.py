@@ -102,8 +102,7 @@ class Trainer:
         self.progress_label = f"train {config.name}"  # the bar's description (the benchmark names its phases)
         self.max_updates = max_updates
         torch.set_num_threads(config.train.threads)
-        if config.train.kernels != "auto":  # auto leaves the process's choice (AVGEN_KERNELS) alone
-            kernels.select(config.train.kernels)
+        kernels.select(None if config.train.kernels == "auto" else config.train.kernels)  # auto: AVGEN_KERNELS
         worker_seed = self.seed + 1000 * rank
         random.seed(worker_seed)
         np.random.seed(worker_seed)

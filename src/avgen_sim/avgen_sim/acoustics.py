@@ -678,6 +678,12 @@ def warm_up_kernels() -> None:
     pred = np.array([-9999, 0, 1], dtype=np.int32)
     walls = np.array([[5.0, 5.0, 6.0, 6.0, 0.0, 3.0]])
     _portal_kernel(pred, 0, 2, 3, 0.0, 0.0, 0.1, 0.25, 0.05, 0.05, 0.05, walls, np.zeros(3, np.int32), np.empty(2))
+    tab = _IMAGE_TABLES[2]
+    _images_kernel(
+        tab.a, tab.b_lo, tab.b_hi, tab.first_hi_side, tab.first_lo_side, tab.first, tab.first_axis, tab.first_hi,
+        np.array([1.0, 1.0, 1.5]), np.array([2.0, 2.0]), np.zeros(3), np.array([4.0, 4.0, 2.5]), walls,
+        np.empty(tab.a.shape), np.empty(len(tab.a), dtype=np.bool_),
+    )  # fmt: skip
 
 
 kernels.register_warm_up(__name__, warm_up_kernels)
@@ -754,7 +760,8 @@ class BRIRModel:
             tail = np.zeros((2, 0), dtype=np.float32)
         brir_kernel(
             arr.times, arr.amplitudes, np.ascontiguousarray(arr.directions, dtype=np.float64),
-            np.asarray(arr.lowpass, dtype=np.float64), yaw, head.radius / head.speed_of_sound, head.alpha_min,
+            np.asarray(arr.lowpass, dtype=np.float64), np.cos(yaw), np.sin(yaw), head.radius / head.speed_of_sound,
+            head.alpha_min,
             float(np.deg2rad(head.theta_min_deg)), float(fs), b, a, db, da, early_n, tail, onset,
             float(np.sqrt(arr.reverb_energy)), min(tail.shape[1], max(length - onset, 0), int(0.003 * fs)), data,
         )  # fmt: skip

@@ -90,8 +90,9 @@ class DepthRenderer:
             cam = self.camera
             out = np.empty((cam.height, cam.width), dtype=np.float32)
             _render_kernel(
-                float(x), float(y), float(yaw), self._tan_u, self._L, self._k, cam.cy, cam.focal, self._plane_depth,
-                self._walls, self._others, self._reach, cam.sensor_height, cam.max_range, cam.min_range, out,
+                float(x), float(y), np.cos(yaw), np.sin(yaw), self._tan_u, self._L, self._k, cam.cy, cam.focal,
+                self._plane_depth, self._walls, self._others, self._reach, cam.sensor_height, cam.max_range,
+                cam.min_range, out,
             )  # fmt: skip
             return out
         return self.render_reference(x, y, yaw)
@@ -159,11 +160,10 @@ def _near(boxes, b: int, x: float, y: float, reach: float) -> bool:
 
 
 @kernels.jit
-def _render_kernel(x, y, yaw, tan_u, L, k, cy, f, plane_depth, walls, others, reach, h, max_range, min_range, out):
+def _render_kernel(x, y, c, s, tan_u, L, k, cy, f, plane_depth, walls, others, reach, h, max_range, min_range, out):
     """DepthRenderer.render_reference per column: the nearest wall, then the lower boxes in front
     of it resolved per pixel (front face, top or bottom), the same arithmetic in the same order."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    far, near = np.float32(max_range), np.float32(min_range)
+    far, near = np.float32(max_range), np.float32(min_range)  # c, s: NumPy's cos and sin of the yaw
     height, width = out.shape
     image = np.empty(height)
     near_walls = np.array([b for b in range(walls.shape[0]) if _near(walls, b, x, y, reach)], dtype=np.int64)
@@ -230,7 +230,9 @@ def warm_up_kernels() -> None:
     others = np.array([[0.5, -0.5, 0.7, 0.5, 0.0, 0.5]])
     out = np.empty((2, 2), dtype=np.float32)
     one = np.ones(2)
-    _render_kernel(0.0, 0.0, 0.0, one * 0.1, one, one * 0.1, 0.5, 10.0, one, walls, others, 10.0, 1.25, 10.0, 0.0, out)
+    _render_kernel(
+        0.0, 0.0, 1.0, 0.0, one * 0.1, one, one * 0.1, 0.5, 10.0, one, walls, others, 10.0, 1.25, 10.0, 0.0, out
+    )
 
 
 kernels.register_warm_up(__name__, warm_up_kernels)

@@ -85,6 +85,8 @@ def ray_box_intervals(origin: np.ndarray, dirs: np.ndarray, boxes: np.ndarray) -
     if kernels.compiled():
         origins = np.asarray(origin, dtype=np.float64).reshape(-1, 2)
         dirs = np.asarray(dirs, dtype=np.float64)
+        if len(origins) not in (1, len(dirs)):
+            raise ValueError(f"ray_box_intervals: {len(origins)} origins for {len(dirs)} rays (need 1 or one per ray)")
         boxes = np.asarray(boxes, dtype=np.float64)
         t_enter = np.empty((len(dirs), len(boxes)))
         t_exit = np.empty((len(dirs), len(boxes)))
@@ -134,10 +136,9 @@ def segments_blocked(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.ndar
     if len(boxes) == 0 or len(p) == 0:
         return np.zeros(len(p), dtype=bool)
     if kernels.compiled():
+        p, q = (np.ascontiguousarray(a) for a in np.broadcast_arrays(np.asarray(p, float), np.asarray(q, float)))
         out = np.empty(len(p), dtype=np.bool_)
-        _segments_kernel(
-            np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64), np.asarray(boxes, dtype=np.float64), out
-        )
+        _segments_kernel(p, q, np.asarray(boxes, dtype=np.float64), out)
         return out
     d = q - p
     length = np.linalg.norm(d, axis=1)

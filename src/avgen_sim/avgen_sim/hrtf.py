@@ -215,7 +215,7 @@ def _first_order(b, a, x, out, add: bool) -> None:
 
 @_kernels.jit
 def brir_kernel(
-    times, amplitudes, dirs, lowpass_w, yaw, a_c, alpha_min, theta_min, fs, b, a, db, da,
+    times, amplitudes, dirs, lowpass_w, c, s, a_c, alpha_min, theta_min, fs, b, a, db, da,
     early_n, tail, onset, tail_gain, fade, out,
 ):  # fmt: skip
     """BRIRModel.brir for the spherical head in one pass: the arrivals turned into the head frame,
@@ -225,8 +225,7 @@ def brir_kernel(
     transcendental functions may round differently in the last bit (libm against NumPy's SIMD)."""
     m = times.shape[0]
     length = out.shape[1]
-    half = 8  # FRAC_TAPS // 2
-    c, s = np.cos(yaw), np.sin(yaw)
+    half = 8  # FRAC_TAPS // 2 (c, s: NumPy's cos and sin of the listener's yaw)
     diffracted = False
     for i in range(m):
         if lowpass_w[i] > 0:
@@ -302,7 +301,7 @@ def warm_up_kernels() -> None:
     b, a = head.lowpass(16000)
     one = np.ones(1)
     brir_kernel(
-        one * 0.001, one, np.array([[1.0, 0.0, 0.0]]), one * 0.5, 0.0, 0.0003, 0.1, 2.6, 16000.0, b, a, *lp,
+        one * 0.001, one, np.array([[1.0, 0.0, 0.0]]), one * 0.5, 1.0, 0.0, 0.0003, 0.1, 2.6, 16000.0, b, a, *lp,
         64, np.ones((2, 8), dtype=np.float32), 32, 0.1, 4, np.empty((2, 64), dtype=np.float32),
     )  # fmt: skip
 

@@ -6,21 +6,31 @@ per BRIR render, instead of dozens of small array operations). Tests compare the
 
 The switch, for a whole process:
 
-- the environment variable ``AVGEN_KERNELS`` (``compiled``, the default, or ``reference``);
-- the training key ``train.kernels`` and the nodes' ``kernels`` parameter, which call
-  :func:`select` (an explicit setting wins over the environment variable).
+- the environment variable ``AVGEN_KERNELS`` (``compiled``, the default, or ``reference``), which
+  the nodes and tools follow;
+- the training key ``train.kernels`` (``auto`` follows the environment variable), which calls
+  :func:`select`.
 
-Kernels compile on first use and are cached on disk (``cache=True``, next to the sources in
-``__pycache__``), so a second process loads them instead of compiling again. Numba is pinned in
-``requirements.txt``; where it cannot be imported the reference path runs, with one warning.
+Kernels compile on first use and are cached on disk, so a later process loads them instead of
+compiling again (``make setup`` compiles them all once: ``ros2 run avgen_bringup kernels``). Numba
+checks a cached kernel against its own source file only, and some kernels inline helpers of
+another module (``avgen_sim.geometry``'s slab test): the cache directory is therefore named after a
+hash of every file that defines helpers, so an edit there starts a fresh cache. It lies in
+``__pycache__`` beside this file, or under ``~/.cache/avgen`` or the temporary directory where that
+is not writable (``NUMBA_CACHE_DIR`` overrides it). Numba is pinned in ``requirements.txt``; where
+it cannot be imported the reference path runs, with one warning.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+import sys
+import tempfile
 import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 
 from avgen_sim.config import ConfigError
 
@@ -68,6 +78,8 @@ def _have_numba() -> bool:
             import numba
 
             _numba = numba
+            if not os.environ.get("NUMBA_CACHE_DIR"):
+                numba.config.CACHE_DIR = _cache_dir()
         except ImportError as exc:  # pinned in requirements.txt: only a broken install lands here
             _numba_missing = str(exc)
             warnings.warn(
@@ -80,11 +92,41 @@ def _have_numba() -> bool:
 
 _OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
 _warmups: list[tuple[str, Callable[[], None]]] = []
+_helpers: list[Callable] = []  # every helper, for its module's namespace (helpers call helpers)
+# Modules whose helpers kernels of other modules inline: their sources name the cache directory.
+SHARED_HELPER_MODULES = ("avgen_sim.geometry",)
+
+
+def _cache_dir() -> str:
+    """A writable directory for Numba's cache, named after the shared helpers' sources."""
+    import numba
+
+    digest = hashlib.sha256(numba.__version__.encode())
+    for name in SHARED_HELPER_MODULES:
+        spec = sys.modules.get(name)
+        path = Path(spec.__file__) if spec is not None else Path(__file__).with_name(name.rsplit(".", 1)[-1] + ".py")
+        digest.update(path.read_bytes() if path.exists() else name.encode())
+    key = f"numba-{digest.hexdigest()[:16]}"
+    for base in (Path(__file__).parent / "__pycache__", Path.home() / ".cache" / "avgen", Path(tempfile.gettempdir())):
+        folder = base / key
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe = folder / f".write-test-{os.getpid()}"
+            probe.write_bytes(b"")
+            probe.unlink()
+            return str(folder)
+        except OSError:
+            continue
+    raise RuntimeError("no writable directory for the compiled kernels' cache; set NUMBA_CACHE_DIR")
 
 
 def _compile_helpers(namespace: dict) -> None:
-    """Replace the :func:`helper` functions of a module by Numba functions (once), so that a
-    kernel compiled from that module can call them."""
+    """Replace every :func:`helper` by a Numba function (once), in its own module and in the
+    namespace of the kernel about to compile, so that kernels and helpers can call them."""
+    for fn in _helpers:
+        home = fn.__globals__
+        if not hasattr(home.get(fn.__name__), "py_func"):
+            home[fn.__name__] = _numba.njit(inline="always", **_OPTIONS)(fn)
     for name, value in list(namespace.items()):
         if getattr(value, "_avgen_helper", False) and not hasattr(value, "py_func"):
             namespace[name] = _numba.njit(inline="always", **_OPTIONS)(value)
@@ -115,6 +157,7 @@ def jit(fn: Callable) -> Callable:
 def helper(fn: Callable) -> Callable:
     """Mark a function that kernels call: it is compiled into them (plain Python until then)."""
     fn._avgen_helper = True  # type: ignore[attr-defined]
+    _helpers.append(fn)
     return fn
 
 
