@@ -32,7 +32,7 @@ test-slow: setup ## the slow tests only (long training and benchmark checks)
 demo: setup ## the five-node ROS stack on 5 test episodes with unheard sounds (shipped av_gen); pictures in runs/demo
 	@$(RUN) ros2 run avgen_bringup stack --episodes 5 --split test_unheard --checkpoint av_gen --out runs/demo
 
-benchmark: setup ## every benchmark, JSON into runs/benchmarks/ (simulator, training throughput, closed loop)
+benchmark: setup ## every benchmark, JSON into runs/benchmarks/ (simulator, training throughput, closed loop; compiled kernels beside the reference path)
 	@mkdir -p runs/benchmarks
 	@$(RUN) ros2 run avgen_sim benchmark > runs/benchmarks/sim.json && cat runs/benchmarks/sim.json
 	@$(RUN) ros2 run avgen_policy benchmark --weights shipped --nproc 1 > runs/benchmarks/policy_nproc1.json && cat runs/benchmarks/policy_nproc1.json
