@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -21,6 +22,12 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # SIGINT's deferred handler shuts the context down asynchronously; when that lands while the
+        # executor builds its wait set, rclpy raises this instead of ExternalShutdownException (a
+        # known race, ros2/ros2cli#854). After a shutdown it is a clean stop; otherwise a real error.
+        if rclpy.ok():
+            raise
     except AvgenError as exc:
         name = node.get_name() if node is not None else "node"
         print(f"{name}: error: {exc}", file=sys.stderr)
