@@ -234,47 +234,43 @@ def test_lattices_masks_and_plans_agree_exactly(library):
     assert checked >= 240
 
 
-def test_arrivals_agree_exactly(library):
-    """Every discrete arrival (direct or diffracted path, image sources with their wall and leg
-    tests) and the reverberant energy, from many listeners in and out of the source's sight."""
+def source_listener_pairs(library, seed: int, per_home: int = 90):
+    """(home, its acoustics, one source, a listener) for ``per_home`` listener nodes in every home."""
     from avgen_sim.acoustics import AcousticScene
 
-    rng = np.random.default_rng(6)
-    count = 0
+    rng = np.random.default_rng(seed)
     for sid in HOMES:
         entry = library.get(sid)
         acoustics = AcousticScene(entry.scene)
         nodes = entry.graph.positions
         source = nodes[rng.integers(len(nodes))]
-        for _ in range(90):
-            listener = nodes[rng.integers(len(nodes))]
-            got, want = both(acoustics.arrivals, source, listener)
-            for field in ("times", "amplitudes", "directions", "lowpass"):
-                assert np.array_equal(getattr(got, field), getattr(want, field)), f"{sid} {listener} {field}"
-            assert (got.line_of_sight, got.path_length, got.reverb_energy) == (
-                want.line_of_sight,
-                want.path_length,
-                want.reverb_energy,
-            )
-            count += 1
+        for _ in range(per_home):
+            yield sid, acoustics, source, nodes[rng.integers(len(nodes))]
+
+
+def test_arrivals_agree_exactly(library):
+    """Every discrete arrival (direct or diffracted path, image sources with their wall and leg
+    tests) and the reverberant energy, from many listeners in and out of the source's sight."""
+    count = 0
+    for sid, acoustics, source, listener in source_listener_pairs(library, 6):
+        got, want = both(acoustics.arrivals, source, listener)
+        for field in ("times", "amplitudes", "directions", "lowpass"):
+            assert np.array_equal(getattr(got, field), getattr(want, field)), f"{sid} {listener} {field}"
+        assert (got.line_of_sight, got.path_length, got.reverb_energy) == (
+            want.line_of_sight,
+            want.path_length,
+            want.reverb_energy,
+        )
+        count += 1
     assert count >= 1000
 
 
 def test_portal_paths_agree_exactly(library):
     """The sound's last bend seen from the listener (non-line-of-sight arrivals), its path length
     and the rooms it crosses, from many listeners to one source per home."""
-    from avgen_sim.acoustics import AcousticScene
-
-    rng = np.random.default_rng(5)
     count = 0
-    for sid in HOMES:
-        entry = library.get(sid)
-        acoustics = AcousticScene(entry.scene)
-        nodes = entry.graph.positions
-        source = nodes[rng.integers(len(nodes))]
-        for _ in range(90):
-            listener = nodes[rng.integers(len(nodes))]
-            got, want = both(acoustics.portal, source, listener)
-            assert np.array_equal(got[0], want[0]) and got[1:] == want[1:], f"{sid} {listener}"
-            count += 1
+    for sid, acoustics, source, listener in source_listener_pairs(library, 5):
+        got, want = both(acoustics.portal, source, listener)
+        assert np.array_equal(got[0], want[0]) and got[1:] == want[1:], f"{sid} {listener}"
+        count += 1
     assert count >= 1000

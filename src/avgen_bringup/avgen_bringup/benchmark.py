@@ -116,13 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         "--param", action="append", default=[], metavar="NODE:NAME=VALUE", help="override a node parameter (repeatable)"
     )
     p.add_argument("--json", help="also write the JSON here")
-    p.add_argument(
-        "--kernels",
-        choices=["both", *kernels.MODES],
-        default="both",
-        help="the nodes' simulation kernels: compiled, then the NumPy reference path in a second run, compared "
-        "(both, the default), or one of them",
-    )
+    kernels.add_argument(p, "run the nodes on")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     if args.episodes < 1:

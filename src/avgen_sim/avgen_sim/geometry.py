@@ -151,28 +151,25 @@ def segments_blocked(p: np.ndarray, q: np.ndarray, boxes: np.ndarray) -> np.ndar
 
 # -- compiled kernels -------------------------------------------------------------------------------
 @kernels.helper
+def slab_axis(o: float, d: float, lo: float, hi: float) -> tuple[float, float]:
+    """One axis of :func:`slab`: the interval of t where o + t d lies in [lo, hi]."""
+    if abs(d) > 1e-12:
+        inv = 1.0 / d
+        a = (lo - o) * inv
+        b = (hi - o) * inv
+        return min(a, b), max(a, b)
+    if lo <= o and o <= hi:
+        return -np.inf, np.inf
+    return np.inf, -np.inf
+
+
+@kernels.helper
 def slab(ox: float, oy: float, dx: float, dy: float, x0: float, y0: float, x1: float, y1: float) -> tuple[float, float]:
     """(t_enter, t_exit) of one ray and one box footprint, as :func:`ray_box_intervals_reference`
     computes them: the inverse direction per axis, or for a ray parallel to an axis (component
     within 1e-12 of 0) the whole line when the origin is inside that slab, and nothing otherwise."""
-    if abs(dx) > 1e-12:
-        inv = 1.0 / dx
-        a = (x0 - ox) * inv
-        b = (x1 - ox) * inv
-        tmin_x, tmax_x = min(a, b), max(a, b)
-    elif x0 <= ox and ox <= x1:
-        tmin_x, tmax_x = -np.inf, np.inf
-    else:
-        tmin_x, tmax_x = np.inf, -np.inf
-    if abs(dy) > 1e-12:
-        inv = 1.0 / dy
-        a = (y0 - oy) * inv
-        b = (y1 - oy) * inv
-        tmin_y, tmax_y = min(a, b), max(a, b)
-    elif y0 <= oy and oy <= y1:
-        tmin_y, tmax_y = -np.inf, np.inf
-    else:
-        tmin_y, tmax_y = np.inf, -np.inf
+    tmin_x, tmax_x = slab_axis(ox, dx, x0, x1)
+    tmin_y, tmax_y = slab_axis(oy, dy, y0, y1)
     return max(tmin_x, tmin_y), min(tmax_x, tmax_y)
 
 

@@ -71,6 +71,17 @@ def select(choice: str | None) -> str:
     return mode()
 
 
+def add_argument(parser, what: str = "time") -> None:
+    """The benchmarks' ``--kernels`` option: both paths in one run (the default) or one of them."""
+    parser.add_argument(
+        "--kernels",
+        choices=["both", *MODES],
+        default="both",
+        help=f"{what} the compiled kernels and then the NumPy reference path in the same run and compare "
+        "them (both, the default), or one of them",
+    )
+
+
 def _have_numba() -> bool:
     global _numba, _numba_missing
     if _numba is None and _numba_missing is None:

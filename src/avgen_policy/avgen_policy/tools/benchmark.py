@@ -257,13 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         help="start from these weights instead of a fresh network: a checkpoint file, or 'shipped' for "
         "the shipped model of each config's agent (times a trained agent's shorter episodes)",
     )
-    p.add_argument(
-        "--kernels",
-        choices=["both", *kernels.MODES],
-        default="both",
-        help="time the compiled kernels and the NumPy reference path in the same run and compare them "
-        "(both, the default), or one of them",
-    )
+    kernels.add_argument(p, "time")
     args = p.parse_args(argv)
     if (args.nproc is not None and args.nproc < 1) or args.updates < 1 or args.warmup < 0:
         raise ConfigError("--nproc and --updates must be at least 1, --warmup at least 0")

@@ -125,13 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=300, help="timed batched steps (default 300)")
     p.add_argument("--all-cores", action="store_true", help="do not pin to one CPU core")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (for tests)")
-    p.add_argument(
-        "--kernels",
-        choices=["both", *kernels.MODES],
-        default="both",
-        help="measure the compiled kernels and the NumPy reference path and compare them (both, the default), "
-        "or one of them",
-    )
+    kernels.add_argument(p, "measure")
     args = p.parse_args(argv)
     cpu = None if args.all_cores else pin_to_one_core()
     result: dict = {"machine": machine.describe(), "pinned_cpu": cpu, "envs": args.envs}
