@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import enum
 import functools
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -185,10 +184,6 @@ class Lattice:
         self.open[3, :, 1:] = free1  # right from j + 1
 
     # -- frames ------------------------------------------------------------------------------
-    def node_of(self, pose: tuple[float, float, float]) -> tuple[tuple[int, int], int]:
-        """Snap a pose to (node (a, b), lattice heading 0..3) relative to the anchor."""
-        return snap_pose(self.anchor, pose, self.config.grid_size)
-
     def position(self, node: tuple[int, int]) -> np.ndarray:
         """Odom (x, y) of node (a, b)."""
         a, b = node
@@ -314,10 +309,6 @@ class Lattice:
             node = (node[0] + int(DIRECTIONS[h][0]), node[1] + int(DIRECTIONS[h][1]))
             path.append(node)
         return path
-
-    def path_is_open(self, path: list[tuple[int, int]]) -> bool:
-        """Every edge of ``path`` is open on this lattice."""
-        return all(self.can_move(p, _direction(p, q)) for p, q in itertools.pairwise(path))
 
 
 class EdgeChecker:

@@ -25,7 +25,6 @@ from avgen_sim.errors import AvgenError
 FORMAT = "avgen-checkpoint"
 VERSION = 1
 MODEL_DIR = Path(__file__).resolve().parent / "models"
-SPECIAL = ("random", "oracle")
 
 
 class CheckpointError(AvgenError):

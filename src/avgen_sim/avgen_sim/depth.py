@@ -146,10 +146,6 @@ class DepthRenderer:
             out[out < cam.min_range] = -np.inf
         return out
 
-    def render_many(self, poses: np.ndarray) -> np.ndarray:
-        """(N, 3) poses (x, y, yaw) -> (N, height, width) float32."""
-        return np.stack([self.render(float(px), float(py), float(yaw)) for px, py, yaw in poses])
-
 
 @kernels.helper
 def _near(boxes, b: int, x: float, y: float, reach: float) -> bool:

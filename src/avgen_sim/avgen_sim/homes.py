@@ -40,15 +40,6 @@ class HomeConfig:
 
 
 # -- BSP layout -------------------------------------------------------------------------------
-@dataclass
-class _Cut:
-    axis: int  # 0: wall at x = pos (vertical line), 1: wall at y = pos
-    pos: float
-    lo: float  # extent along the wall
-    hi: float
-    corridor_side: bool = False
-
-
 def _wall_line(cell_edge: int, rng: np.random.Generator, jitter: float) -> float:
     """Metres of the wall between cells ``cell_edge - 1`` and ``cell_edge``."""
     return cell_edge - 0.5 + float(rng.uniform(-jitter, jitter))

@@ -25,7 +25,6 @@ from avgen_sim.geometry import Raster, rasterize
 from avgen_sim.scene import Scene
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
-ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
 HEADING_VECTORS = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)  # (di_x, di_y)
 HEADING_YAW = np.array([0.0, 0.5 * np.pi, np.pi, -0.5 * np.pi])
 TURN_BASE = 1 << 20  # oracle cost = moves * TURN_BASE + turns: shortest path first, then fewest turns

@@ -26,7 +26,6 @@ SCENE_VERSION = 1
 
 # Box kinds: what a box is, for pictures, statistics and acoustic materials.
 WALL, FURNITURE, CLUTTER, FIXTURE = 0, 1, 2, 3
-KIND_NAMES = {WALL: "wall", FURNITURE: "furniture", CLUTTER: "clutter", FIXTURE: "fixture"}
 
 
 @dataclass(frozen=True)

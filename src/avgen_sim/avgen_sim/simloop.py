@@ -17,7 +17,7 @@ from avgen_sim.audio import AudioRenderer
 from avgen_sim.env import BatchedNavEnv, EnvConfig, RewardConfig
 from avgen_sim.episodes import MAX_STEPS, Episode, EpisodeSampler, load_split, scene_ids
 from avgen_sim.errors import AvgenError, EpisodeError
-from avgen_sim.navgraph import HEADING_YAW, NavGraphConfig
+from avgen_sim.navgraph import NavGraphConfig
 from avgen_sim.sounds import SoundBank
 from avgen_sim.world import SceneLibrary
 
@@ -215,12 +215,3 @@ class SimulationLoop:
     def abort(self, reason: str) -> None:
         if self.running:
             self.status.state, self.status.reason = 2, f"aborted: {reason}"
-
-    def trajectory_nodes(self) -> list[int]:
-        res = self.env.resolved[0]
-        g = res.entry.graph
-        return [g.node_at(float(x), float(y)) for x, y in self.trajectory]
-
-    @staticmethod
-    def yaw_of(heading: int) -> float:
-        return float(HEADING_YAW[heading])
