@@ -7,11 +7,11 @@ from pathlib import Path
 import pytest
 import yaml
 
+from avgen_common.config import ConfigError, from_dict
 from avgen_perception.acoustic_map import AcousticMapConfig
 from avgen_perception.occupancy import OccupancyConfig
 from avgen_planner.decision import DecisionConfig
 from avgen_planner.planner import PlannerConfig
-from avgen_sim.config import ConfigError, from_dict
 from avgen_sim.depth import DepthCamera
 
 CONFIG = Path(__file__).resolve().parents[1] / "src" / "avgen_bringup" / "config"

@@ -139,7 +139,7 @@ def test_fast_occupancy_serialisation_decodes_as_rclpy_encodes() -> None:
     import numpy as np
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from avgen_sim.ros import convert
+    from avgen_ros import convert
 
     values = np.random.default_rng(1).integers(-1, 101, (400, 400)).astype(np.int8)
     for frame, t, origin in (("odom", 17.5, (-20.0, -20.05)), ("a_longer_frame", 0.0, (1.0, 2.0))):
@@ -153,7 +153,7 @@ def test_fast_occupancy_serialisation_decodes_as_rclpy_encodes() -> None:
 
 
 def test_growing_path_appends_only_new_poses() -> None:
-    from avgen_sim.ros import convert
+    from avgen_ros import convert
 
     path = convert.GrowingPath()
     first = path.extend([(0.0, 0.0), (1.0, 0.0)], convert.stamp(3.0), "odom")
@@ -173,7 +173,7 @@ def test_stamped_pose_warns_and_drops_bad_odometry() -> None:
     from builtin_interfaces.msg import Time
     from nav_msgs.msg import Odometry
 
-    from avgen_sim.ros import convert
+    from avgen_ros import convert
 
     warnings: list[str] = []
     msg = convert.pose_to_odom((1.0, -2.0, 0.5), Time(sec=3, nanosec=500_000_000))

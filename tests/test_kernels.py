@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from avgen_common.config import ConfigError
 from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
 from avgen_sim import kernels
 from avgen_sim.acoustics import BRIRModel
 from avgen_sim.audio import AudioRenderer
-from avgen_sim.config import ConfigError
 from avgen_sim.episodes import scene_ids
 from avgen_sim.errors import SceneError
 from avgen_sim.geometry import ray_box_intervals, segments_blocked

@@ -13,10 +13,10 @@ from sensor_msgs.msg import Image
 from avgen_msgs.msg import AcousticGrid, BinauralAudio
 from avgen_perception.acoustic_map import AcousticMap
 from avgen_perception.occupancy import OccupancyMap
+from avgen_ros import convert, qos
 from avgen_sim.audio import AudioRenderer
 from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import load_split
-from avgen_sim.ros import convert, qos
 from avgen_sim.world import SceneLibrary
 
 pytestmark = pytest.mark.dds

@@ -13,9 +13,9 @@ from avgen_msgs.msg import DecisionRequest, DiscreteAction, Waypoint
 from avgen_perception.occupancy import OccupancyMap
 from avgen_planner.decision import REASON_EPISODE_START, REASON_RETRY, DecisionLoop
 from avgen_planner.planner import waypoint_index
+from avgen_ros import convert, qos
 from avgen_sim.episodes import load_split, resolve
 from avgen_sim.navgraph import HEADING_YAW
-from avgen_sim.ros import convert, qos
 from avgen_sim.world import SceneLibrary
 
 pytestmark = pytest.mark.dds

@@ -25,12 +25,12 @@ from avgen_policy import checkpoint
 from avgen_policy.builders import build_policy
 from avgen_policy.config import load_config
 from avgen_policy.runner import PolicyRunner
+from avgen_ros import convert
 from avgen_ros2cli.api import bags
 from avgen_sim.audio import AudioRenderer
 from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import load_split
 from avgen_sim.mapserver import read_map_yaml, read_occupancy
-from avgen_sim.ros import convert
 from avgen_sim.world import SceneLibrary
 
 ROOT = Path(__file__).resolve().parents[1]

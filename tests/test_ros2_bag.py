@@ -40,8 +40,8 @@ from avgen_msgs.srv import ResetEpisode
 from avgen_policy import checkpoint
 from avgen_policy.builders import build_policy
 from avgen_policy.config import load_config
+from avgen_ros import convert, qos
 from avgen_ros2cli.api import bags
-from avgen_sim.ros import convert, qos
 
 pytestmark = pytest.mark.dds
 ROOT = Path(__file__).resolve().parents[1]

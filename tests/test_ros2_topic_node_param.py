@@ -32,9 +32,9 @@ from std_msgs.msg import Int64
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
 from avgen_perception.occupancy import OccupancyMap
 from avgen_planner.planner import STOP_INDEX, PlannerConfig, navigable_mask
+from avgen_ros import convert, qos
 from avgen_sim.episodes import load_split, resolve
 from avgen_sim.navgraph import HEADING_YAW
-from avgen_sim.ros import convert, qos
 from avgen_sim.world import SceneLibrary
 
 pytestmark = pytest.mark.dds

@@ -17,8 +17,8 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from avgen_msgs.msg import BinauralAudio, DiscreteAction, EpisodeStatus
 from avgen_msgs.srv import ResetEpisode
+from avgen_ros import convert, qos
 from avgen_sim.episodes import load_split
-from avgen_sim.ros import convert, qos
 
 pytestmark = pytest.mark.dds
 MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"

@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>avgen_msgs</exec_depend>
+  <exec_depend>avgen_ros</exec_depend>
   <exec_depend>avgen_perception</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>

@@ -35,11 +35,11 @@ from avgen_bringup.timing import STAGES, stage_latencies, steps_per_second
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, Waypoint
 from avgen_msgs.srv import ResetEpisode
 from avgen_policy.checkpoint import load
+from avgen_ros import qos
 from avgen_sim import kernels, machine
 from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS
 from avgen_sim.errors import AvgenError
-from avgen_sim.ros import qos
 
 TOPICS = {
     "/avgen/audio": (BinauralAudio, qos.SENSOR),

@@ -18,7 +18,7 @@ from rclpy.node import Node
 
 from avgen_msgs.msg import EpisodeStatus
 from avgen_msgs.srv import ResetEpisode
-from avgen_sim.ros import qos
+from avgen_ros import qos
 
 RUNNING, SUCCEEDED, FAILED = 0, 1, 2
 

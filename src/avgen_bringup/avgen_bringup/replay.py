@@ -48,9 +48,9 @@ from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, Discret
 from avgen_perception.occupancy import OccupancyMap
 from avgen_planner.planner import navigable_mask, waypoint_offset
 from avgen_policy.checkpoint import load
+from avgen_ros import convert, qos
 from avgen_sim.cli import tool
 from avgen_sim.errors import AvgenError
-from avgen_sim.ros import convert, qos
 
 NODES = [("occupancy_node", "avgen_perception"), ("acoustic_node", "avgen_perception"), ("policy_node", "avgen_policy")]
 TYPES = {

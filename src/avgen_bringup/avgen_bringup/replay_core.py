@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from avgen_common.config import from_dict, load_yaml
 from avgen_planner.planner import STOP_INDEX, PlannerConfig
-from avgen_sim.config import from_dict, load_yaml
 
 UNKNOWN_SHADE = 205  # map_server's "unknown" grey in a trinary map image
 

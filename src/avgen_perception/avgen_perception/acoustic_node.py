@@ -22,9 +22,9 @@ from rclpy.node import Node
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, EpisodeStatus
 from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
 from avgen_perception.sync import MapFeed
-from avgen_sim.ros import convert, qos
-from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
-from avgen_sim.ros.params import declare_config
+from avgen_ros import convert, qos
+from avgen_ros.node import RateLimitedWarnings, cli_help, run
+from avgen_ros.params import declare_config
 
 
 class AcousticNode(Node):

@@ -24,10 +24,10 @@ from sensor_msgs.msg import Image
 from avgen_msgs.msg import EpisodeStatus
 from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
 from avgen_perception.sync import MapFeed
+from avgen_ros import convert, qos
+from avgen_ros.node import RateLimitedWarnings, cli_help, run
+from avgen_ros.params import declare_config
 from avgen_sim.depth import DepthCamera
-from avgen_sim.ros import convert, qos
-from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
-from avgen_sim.ros.params import declare_config
 
 
 class OccupancyNode(Node):

@@ -31,9 +31,9 @@ from avgen_perception.occupancy import OccupancyMap
 from avgen_perception.sync import EpisodeGate, Pairing, PoseBuffer
 from avgen_planner.decision import DecisionConfig, DecisionLoop, Output
 from avgen_planner.planner import PlannerConfig
-from avgen_sim.ros import convert, qos
-from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
-from avgen_sim.ros.params import declare_config, startup_only, watch_config
+from avgen_ros import convert, qos
+from avgen_ros.node import RateLimitedWarnings, cli_help, run
+from avgen_ros.params import declare_config, startup_only, watch_config
 
 
 class PlannerNode(Node):

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from avgen_common.config import ConfigError, from_dict, to_dict
 from avgen_policy.config import AgentConfig
-from avgen_sim.config import ConfigError, from_dict, to_dict
 from avgen_sim.errors import AvgenError
 
 FORMAT = "avgen-checkpoint"

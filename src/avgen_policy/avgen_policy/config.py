@@ -12,13 +12,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
+from avgen_common.config import ConfigError, from_dict, load_yaml
 from avgen_policy.afso import AFSOConfig
 from avgen_policy.augment import AugmentConfig
 from avgen_policy.devices import check_spec
 from avgen_policy.imitation import ImitationConfig
 from avgen_policy.networks import ModelConfig
 from avgen_policy.ppo import PPOConfig
-from avgen_sim.config import ConfigError, from_dict, load_yaml
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 PRESETS = ("paper", "cpu")

@@ -34,8 +34,8 @@ from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, Discret
 from avgen_perception.occupancy import OccupancyMap
 from avgen_perception.sync import EpisodeGate
 from avgen_policy.runner import PolicyRunner
-from avgen_sim.ros import convert, qos
-from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
+from avgen_ros import convert, qos
+from avgen_ros.node import RateLimitedWarnings, cli_help, run
 
 KEEP_S = 5.0  # seconds of messages kept per stream
 

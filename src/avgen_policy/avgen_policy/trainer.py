@@ -33,6 +33,7 @@ import torch
 import torch.distributed as dist
 from tqdm import tqdm
 
+from avgen_common.config import flat_values
 from avgen_policy import checkpoint
 from avgen_policy.agent import Agent, to_tensors
 from avgen_policy.builders import build_env, build_library, build_policy, training_sampler
@@ -42,7 +43,6 @@ from avgen_policy.evaluation import evaluate
 from avgen_policy.imitation import mix_actions
 from avgen_policy.ppo import PPO, Rollout
 from avgen_sim import kernels
-from avgen_sim.config import flat_values
 from avgen_sim.episodes import load_split
 from avgen_sim.errors import AvgenError
 

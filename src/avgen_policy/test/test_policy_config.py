@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
+from avgen_common.config import ConfigError
 from avgen_policy import checkpoint
 from avgen_policy.builders import build_policy
 from avgen_policy.config import available, load_config
-from avgen_sim.config import ConfigError
 
 REQUIRED = {
     "av_nav",

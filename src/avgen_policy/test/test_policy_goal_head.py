@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from avgen_common.config import ConfigError
 from avgen_policy import checkpoint
 from avgen_policy.agent import to_tensors
 from avgen_policy.builders import build_policy
@@ -19,7 +20,6 @@ from avgen_policy.evaluation import evaluate
 from avgen_policy.ppo import goal_head_loss
 from avgen_policy.trainer import Trainer
 from avgen_policy.waypoint_env import LowLevelEnv
-from avgen_sim.config import ConfigError
 from avgen_sim.episodes import load_split
 from avgen_sim.navgraph import TURN_LEFT
 from avgen_sim.world import SceneLibrary

@@ -5,9 +5,9 @@ Command-line tools catch :class:`AvgenError` and print its message as one line (
 
 from __future__ import annotations
 
+from avgen_common.errors import AvgenError, in_file
 
-class AvgenError(Exception):
-    """Base of every error a user can cause by giving us bad input."""
+__all__ = ["AvgenError", "EpisodeError", "SceneError", "SoundError", "in_file"]
 
 
 class SceneError(AvgenError):
@@ -21,7 +21,3 @@ class EpisodeError(AvgenError):
 class SoundError(AvgenError):
     """A sound file or sound folder cannot be used."""
 
-
-def in_file(path: object, problem: str) -> str:
-    """The message format every loader uses: ``<file>: <problem>``."""
-    return f"{path}: {problem}"

@@ -32,7 +32,7 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
-from avgen_sim.config import ConfigError
+from avgen_common.config import ConfigError
 
 MODES = ("compiled", "reference")
 ENV_VAR = "AVGEN_KERNELS"

@@ -31,10 +31,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from avgen_msgs.msg import BinauralAudio, DiscreteAction, EpisodeStatus
 from avgen_msgs.srv import ResetEpisode
+from avgen_ros import convert, qos
+from avgen_ros.node import RateLimitedWarnings, cli_help, run
+from avgen_ros.params import declare_config, startup_only, watch_config, watch_parameter
 from avgen_sim.errors import AvgenError
-from avgen_sim.ros import convert, qos
-from avgen_sim.ros.node import RateLimitedWarnings, cli_help, run
-from avgen_sim.ros.params import declare_config, startup_only, watch_config, watch_parameter
 from avgen_sim.simloop import MODES, SimConfig, SimulationLoop
 from avgen_sim.visual import scene_grid_in_odom
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from avgen_sim.config import ConfigError, replace_fields
+from avgen_common.config import ConfigError, replace_fields
 from avgen_sim.simloop import SimConfig
 
 

@@ -1,4 +1,4 @@
-"""avgen_sim.ros.node.run: how a node process ends (no ROS graph needed: spin is replaced)."""
+"""avgen_ros.node.run: how a node process ends (no ROS graph needed: spin is replaced)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.node import Node
 
-from avgen_sim.ros import node as ros_node
+from avgen_ros import node as ros_node
 
 
 def test_the_shutdown_race_of_a_ctrl_c_is_a_clean_stop(monkeypatch):

@@ -43,13 +43,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from avgen_common.config import ConfigError
 from avgen_policy import checkpoint
 from avgen_policy.config import load_config
 from avgen_policy.stages import StageClock, stages_for
 from avgen_policy.trainer import Trainer
 from avgen_sim import kernels, machine
 from avgen_sim.cli import tool
-from avgen_sim.config import ConfigError
 from avgen_sim.episodes import scene_ids
 
 

@@ -17,9 +17,9 @@ import argparse
 import json
 from pathlib import Path
 
+from avgen_common.config import ConfigError
 from avgen_policy.curves import draw, load_run, summary
 from avgen_sim.cli import tool
-from avgen_sim.config import ConfigError
 
 
 @tool

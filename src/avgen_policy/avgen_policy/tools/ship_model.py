@@ -26,11 +26,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from avgen_common.config import flat_values, to_dict
 from avgen_policy import checkpoint, curves
 from avgen_policy.tools import evaluate as evaluate_tool
 from avgen_sim import machine
 from avgen_sim.cli import tool
-from avgen_sim.config import flat_values, to_dict
 from avgen_sim.errors import AvgenError
 
 SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"

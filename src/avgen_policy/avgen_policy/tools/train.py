@@ -25,11 +25,11 @@ from pathlib import Path
 
 import yaml
 
+from avgen_common.config import ConfigError, to_dict
 from avgen_policy.config import available, load_config
 from avgen_policy.devices import resolve_device
 from avgen_policy.trainer import RunLock, check_run_folder, run_under_torchrun, torchrun_world, train
 from avgen_sim.cli import tool
-from avgen_sim.config import ConfigError, to_dict
 
 
 def parse_set(items: list[str]) -> dict:

@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from avgen_sim.errors import AvgenError
+from avgen_common.errors import AvgenError
 
 T = TypeVar("T")
 

@@ -11,7 +11,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from avgen_sim.errors import AvgenError
+from avgen_common.errors import AvgenError
 
 
 def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:

@@ -18,7 +18,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from avgen_sim.config import ConfigError, flat_fields, from_dict, replace_fields, unflatten
+from avgen_common.config import ConfigError, flat_fields, from_dict, replace_fields, unflatten
 
 T = TypeVar("T")
 
