@@ -24,7 +24,7 @@ from avgen_policy.agent import Agent
 from avgen_policy.builders import build_env, build_library
 from avgen_policy.checkpoint import CheckpointError, load_policy
 from avgen_policy.config import AgentConfig
-from avgen_policy.stats import summarise
+from avgen_policy.stats import format_interval, summarise
 from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import Episode
 from avgen_sim.sounds import SoundBank
@@ -219,16 +219,9 @@ def markdown_table(results: list[dict]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for r in results:
-
-        def cell(key: str, scale: float = 100.0, digits: int = 1, r: dict = r) -> str:
-            m = r[key]
-            lo, hi = m["ci95"]
-            return f"{m['mean'] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
-
-        lines.append(
-            f"| {r['agent']} | {r['split']} | {r['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} | "
-            f"{cell('distance_to_goal', 1.0, 2)} |"
-        )
+        pct = " | ".join(format_interval(r[key], 100.0) for key in ("sr", "spl", "sna"))
+        metres = format_interval(r["distance_to_goal"], 1.0, 2)
+        lines.append(f"| {r['agent']} | {r['split']} | {r['episodes']} | {pct} | {metres} |")
     return "\n".join(lines)
 
 

@@ -40,3 +40,10 @@ def summarise(rows: list[dict]) -> dict:
         vals = [r[key] for r in rows]
         out[key] = {"mean": float(np.mean(vals)), "ci95": list(bootstrap(vals))}
     return out
+
+
+def format_interval(metric: dict, scale: float = 1.0, digits: int = 1) -> str:
+    """``"mean [lo, hi]"`` of one entry of :func:`summarise` (``{"mean", "ci95"}``), each number times
+    ``scale`` (100 for percent) with ``digits`` decimals: the cell of every results table."""
+    lo, hi = metric["ci95"]
+    return f"{metric['mean'] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"

@@ -28,6 +28,7 @@ from pathlib import Path
 
 from avgen_common.config import flat_values, to_dict
 from avgen_policy import checkpoint, curves
+from avgen_policy.stats import format_interval
 from avgen_policy.tools import evaluate as evaluate_tool
 from avgen_sim import machine
 from avgen_sim.cli import tool
@@ -199,15 +200,9 @@ def markdown(card: dict) -> str:
         "|---|---|---|---|---|---|",
     ]
     for split, m in card["evaluation"].items():
-
-        def cell(key: str, scale: float = 100.0, digits: int = 1, m: dict = m) -> str:
-            lo, hi = m[key]["ci95"]
-            return f"{m[key]['mean'] * scale:.{digits}f} [{lo * scale:.{digits}f}, {hi * scale:.{digits}f}]"
-
-        lines.append(
-            f"| {split} | {m['episodes']} | {cell('sr')} | {cell('spl')} | {cell('sna')} | "
-            f"{cell('distance_to_goal', 1.0, 2)} |"
-        )
+        pct = " | ".join(format_interval(m[key], 100.0) for key in ("sr", "spl", "sna"))
+        metres = format_interval(m["distance_to_goal"], 1.0, 2)
+        lines.append(f"| {split} | {m['episodes']} | {pct} | {metres} |")
     lines += ["", "95 % intervals: Wilson for SR, bootstrap for the others."]
     if card.get("evaluated_at"):
         lines[-1] += f" Evaluated {card['evaluated_at']} on {card['evaluation_machine']}."
