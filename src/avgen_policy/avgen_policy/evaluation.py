@@ -234,27 +234,16 @@ def draw_trajectories(
     agent: str,
 ) -> list[Path]:
     """Top-down pictures (thesis figures 4.2-4.4): shortest path in green, the agent in blue."""
-    from avgen_sim.episodes import resolve
-    from avgen_sim.topdown import draw_scene
+    from avgen_sim.topdown import draw_episode
 
     out_dir.mkdir(parents=True, exist_ok=True)
     by_id = {e.episode_id: e for e in episodes}
     paths = []
     for eid in which:
         ep = by_id[eid]
-        res = resolve(ep, library)
-        g = res.entry.graph
         out = out_dir / f"{agent}-{eid.replace('/', '_')}.png"
-        draw_scene(
-            res.entry.scene,
-            g,
-            out,
-            start=(res.start_node, ep.start_heading),
-            goal=res.goal_node,
-            trajectory=trajectories.get(eid),
-            shortest_path=g.shortest_path(res.start_node, res.goal_node),
-            title=f"{agent}: {eid} ({ep.scene_id}, sound {ep.sound_id})",
-        )
+        title = f"{agent}: {eid} ({ep.scene_id}, sound {ep.sound_id})"
+        draw_episode(ep, library, out, title, trajectory=trajectories.get(eid))
         paths.append(out)
     return paths
 

@@ -9,8 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from avgen_sim.episodes import Episode, resolve
 from avgen_sim.navgraph import HEADING_VECTORS, NavGraph
 from avgen_sim.scene import CLUTTER, FIXTURE, FURNITURE, WALL, Scene
+from avgen_sim.world import SceneLibrary
 
 COLOURS = {WALL: "#2b2b2b", FURNITURE: "#b08d57", CLUTTER: "#d9cfa8", FIXTURE: "#9bb7d4"}
 
@@ -97,3 +99,35 @@ def draw_scene(
         if own:
             plt.close(fig)
     return ax
+
+
+def draw_episode(
+    episode: Episode,
+    library: SceneLibrary,
+    out: str | Path,
+    title: str,
+    trajectory: Sequence[int] | None = None,
+    trajectory_xy: np.ndarray | None = None,
+    show_labels: bool = False,
+):
+    """The picture of one benchmark episode (thesis figures 4.2-4.4): its scene and graph, the start
+    with its heading, the goal, the shortest path in green and the agent's trajectory in blue.
+
+    The trajectory is given as graph nodes (``trajectory``, as the evaluation records it) or as
+    map-frame (x, y) points (``trajectory_xy``, e.g. odometry through ROS), which are snapped to the
+    graph's nodes; points off the graph are left out. Saved to ``out`` (PNG)."""
+    res = resolve(episode, library)
+    g = res.entry.graph
+    if trajectory is None and trajectory_xy is not None:
+        trajectory = [n for n in (g.node_at(float(x), float(y)) for x, y in trajectory_xy) if n >= 0]
+    return draw_scene(
+        res.entry.scene,
+        g,
+        out,
+        start=(res.start_node, episode.start_heading),
+        goal=res.goal_node,
+        trajectory=trajectory,
+        shortest_path=g.shortest_path(res.start_node, res.goal_node),
+        title=title,
+        show_labels=show_labels,
+    )

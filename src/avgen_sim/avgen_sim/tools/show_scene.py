@@ -11,10 +11,10 @@ from __future__ import annotations
 import argparse
 
 from avgen_sim.cli import tool
-from avgen_sim.episodes import load_split, resolve
+from avgen_sim.episodes import load_split
 from avgen_sim.errors import EpisodeError
 from avgen_sim.navgraph import NavGraphConfig
-from avgen_sim.topdown import draw_scene
+from avgen_sim.topdown import draw_episode, draw_scene
 from avgen_sim.world import SceneLibrary
 
 
@@ -41,21 +41,10 @@ def main(argv: list[str] | None = None) -> int:
         episodes = load_split(split)
         if not index.isdigit() or int(index) >= len(episodes):
             raise EpisodeError(f"{args.episode}: {split} has episodes 0..{len(episodes) - 1}")
-        res = resolve(episodes[int(index)], library)
-        g = res.entry.graph
-        path = g.shortest_path(res.start_node, res.goal_node)
-        ep = res.episode
-        draw_scene(
-            res.entry.scene,
-            g,
-            args.out,
-            start=(res.start_node, ep.start_heading),
-            goal=res.goal_node,
-            shortest_path=path,
-            show_labels=args.labels,
-            title=f"{ep.episode_id}: {ep.scene_id}, sound {ep.sound_id}, geodesic {ep.geodesic:.0f} m",
-        )
-        entry = res.entry
+        ep = episodes[int(index)]
+        title = f"{ep.episode_id}: {ep.scene_id}, sound {ep.sound_id}, geodesic {ep.geodesic:.0f} m"
+        draw_episode(ep, library, args.out, title, show_labels=args.labels)
+        entry = library.get(ep.scene_id)
     else:
         entry = library.get(args.scene)
         draw_scene(
