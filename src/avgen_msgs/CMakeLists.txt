@@ -6,6 +6,7 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(nav_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AcousticGrid.msg"
@@ -13,9 +14,11 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DecisionRequest.msg"
   "msg/DiscreteAction.msg"
   "msg/EpisodeStatus.msg"
+  "msg/Heartbeat.msg"
   "msg/Waypoint.msg"
   "srv/ResetEpisode.srv"
-  DEPENDENCIES std_msgs geometry_msgs nav_msgs
+  "action/FindSound.action"
+  DEPENDENCIES std_msgs geometry_msgs nav_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)
