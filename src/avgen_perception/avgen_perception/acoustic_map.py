@@ -7,7 +7,8 @@ Poses are continuous (odometry), so a robot between nodes writes the cell it is 
 
 The network sees a 20 x 20 egocentric crop: row 0 is farthest ahead of the agent, the agent sits
 at row 10, column 10 (the cell just right of centre, as the crop has even size), column 0 is
-farthest to its left - the same orientation as the occupancy crop and the 9 x 9 waypoint grid.
+farthest to its left - the same orientation as the occupancy crop and the 9 x 9 waypoint grid
+(:mod:`avgen_perception.egocentric`).
 Unvisited cells are 0 in the crop and NaN in :attr:`AcousticMap.values`.
 """
 
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from avgen_perception.egocentric import egocentric_crop
 from avgen_sim.features import intensity as audio_intensity
 
 
@@ -70,20 +72,10 @@ class AcousticMap:
         return value
 
     def egocentric_crop(self, pose: np.ndarray, size: int | None = None) -> np.ndarray:
-        """(size, size) float32 crop around the agent, rotated so the agent faces row 0."""
+        """(size, size) float32 crop around the agent, rotated so the agent faces row 0
+        (:func:`avgen_perception.egocentric.egocentric_crop`, cells of the map's resolution);
+        unvisited cells and cells outside the map read 0."""
         size = size or self.config.crop
         x, y, yaw = (float(v) for v in pose[:3])
-        r = self.config.resolution
-        i = np.arange(size)
-        forward = (size // 2 - i)[:, None] * np.ones(size)[None, :]  # rows: ahead is row 0
-        left = (size // 2 - i)[None, :] * np.ones(size)[:, None]  # cols: left is column 0
-        c, s = np.cos(yaw), np.sin(yaw)
-        wx = x + r * (c * forward - s * left)
-        wy = y + r * (s * forward + c * left)
-        cols = np.floor(wx / r + 0.5).astype(np.int64) + self.half
-        rows = np.floor(wy / r + 0.5).astype(np.int64) + self.half
-        inside = (rows >= 0) & (rows < self.config.size) & (cols >= 0) & (cols < self.config.size)
-        out = np.zeros((size, size), dtype=np.float32)
-        vals = self.values[rows[inside], cols[inside]]
-        out[inside] = np.nan_to_num(vals, nan=0.0)
-        return out
+        crop = egocentric_crop(self.values, self.origin, self.config.resolution, (x, y, yaw), size)
+        return np.nan_to_num(crop, nan=0.0)

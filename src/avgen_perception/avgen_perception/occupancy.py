@@ -17,7 +17,8 @@ Conventions (all grids are row-major float32 / bool arrays):
 - Egocentric grids (local map, crop): the agent faces *up*: row 0 is farthest ahead, column 0
   farthest to the agent's left. Cell ``(r, c)`` of a crop of side ``S`` is centred at
   ``forward = (S // 2 - r) * cell_size``, ``left = (S // 2 - c) * cell_size`` (the agent is the
-  centre of cell ``(S // 2, S // 2)``; the same rule as the 9 x 9 waypoint grid of the planner).
+  centre of cell ``(S // 2, S // 2)``; the same rule as the 9 x 9 waypoint grid of the planner
+  and the acoustic map's crop: :mod:`avgen_perception.egocentric`).
   The local map (``local_cells`` = 31, 3.1 m) has the agent in the middle cell of its bottom
   (near) row: cell ``(r, c)`` is centred at ``forward = (31 - 1 - r) * cell_size``.
 - Channels: ``[occupied, explored]``. A cell is *explored* in an observation when any valid depth
@@ -62,6 +63,7 @@ from typing import Literal
 
 import numpy as np
 
+from avgen_perception.egocentric import egocentric_crop
 from avgen_sim import kernels
 from avgen_sim.depth import DepthCamera
 from avgen_sim.geometry import Raster, rasterize
@@ -411,26 +413,12 @@ class OccupancyMap:
         """(2, size, size) float32 [occupied, explored] around ``pose``, the agent facing up.
 
         Nearest-cell sampling of the global map at the crop cell centres (exact cell copies when
-        the pose is on a cell centre with a quarter-turn yaw); outside the global map reads 0.
-        The crop grid is an affine image of the map grid, so the cell coordinates are an outer
-        sum of two 1-D ramps (no per-cell trigonometry)."""
+        the pose is on a cell centre with a quarter-turn yaw); outside the global map reads 0:
+        :func:`avgen_perception.egocentric.egocentric_crop`, with cells of the map's size."""
         size = int(size or self.config.crop_cells)
         if size < 1:
             raise ValueError(f"crop size must be at least 1, got {size}")
-        px, py, yaw = _check_pose(pose)
-        ox, oy = self.config.origin
-        res = self.config.cell_size
-        k = size // 2 - np.arange(size, dtype=np.float64)  # row r -> forward k[r], col c -> left k[c] (cells)
-        c, s = np.cos(yaw), np.sin(yaw)
-        col = np.floor((px - ox) / res + (c * k)[:, None] - (s * k)[None, :]).astype(np.int64)
-        row = np.floor((py - oy) / res + (s * k)[:, None] + (c * k)[None, :]).astype(np.int64)
-        n = self.config.global_cells
-        ok = self.inside(row, col)
-        flat = np.where(ok, row * n + col, 0).ravel()
-        out = np.take(self.grid.reshape(2, -1), flat, axis=1)
-        if not ok.all():
-            out[:, ~ok.ravel()] = 0.0
-        return out.reshape(2, size, size)
+        return egocentric_crop(self.grid, self.config.origin, self.config.cell_size, _check_pose(pose), size)
 
 
 def _check_pose(pose: tuple[float, float, float] | np.ndarray) -> tuple[float, float, float]:
