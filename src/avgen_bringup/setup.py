@@ -3,6 +3,8 @@ from glob import glob
 from setuptools import find_packages, setup
 
 package_name = "avgen_bringup"
+# the node parameter files, the RViz 2 config and the Foxglove layout
+config_files = sorted(glob("config/*.yaml") + glob("config/*.rviz") + glob("config/*.json"))
 
 setup(
     name=package_name,
@@ -11,7 +13,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/config", config_files),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
