@@ -113,6 +113,17 @@ def gae(
     return adv.astype(np.float32), (adv + values[:T]).astype(np.float32)
 
 
+def explained_variance(values: np.ndarray, returns: np.ndarray) -> float:
+    """How much of the variance of the returns the value estimates explain, as CleanRL logs it:
+    ``1 - Var[returns - values] / Var[returns]`` over the batch (1: perfect, 0: no better than the
+    batch's mean return, negative: worse than it); NaN when the returns do not vary."""
+    y = np.asarray(returns, dtype=np.float64).ravel()
+    var_y = np.var(y)
+    if var_y == 0:
+        return float("nan")
+    return float(1.0 - np.var(y - np.asarray(values, dtype=np.float64).ravel()) / var_y)
+
+
 def ppo_losses(
     new_log_probs: torch.Tensor,
     old_log_probs: torch.Tensor,
@@ -314,5 +325,5 @@ class PPO:
         if not replay:
             self.update_count += 1
         out = {k: v / n for k, v in stats.items()}
-        out.update(lr=lr, clip=clip)
+        out.update(lr=lr, clip=clip, explained_variance=explained_variance(rollout.values[:T], returns))
         return out

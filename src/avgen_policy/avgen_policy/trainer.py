@@ -70,6 +70,7 @@ TRAIN_FIELDS = [
     "beta",
     "goal_loss",
     "goal_bearing_error",
+    "explained_variance",  # of the returns by the values over the update's batch (process 0's), as CleanRL
 ]
 VAL_FIELDS = ["update", "decisions", "elapsed_s", "episodes", "spl", "sr", "sna", "distance_to_goal"]
 
@@ -212,16 +213,13 @@ class Trainer:
 
     # -- the loop -------------------------------------------------------------------------------
     def run(self) -> dict:
+        """Train until ``ppo.updates`` (or ``max_updates``, or the time budget): per update,
+        collect a rollout, update, then on process 0 log, validate and checkpoint. Returns the
+        last train.csv row (empty on the other processes)."""
         cfg = self.config
         T, E = cfg.ppo.num_steps, cfg.ppo.num_envs
         rollout = Rollout(T, E, cfg.model.hidden)
-        writer = None
-        if self.rank == 0:
-            self.out.mkdir(parents=True, exist_ok=True)
-            from torch.utils.tensorboard import SummaryWriter
-
-            writer = SummaryWriter(str(self.out / "tb"), purge_step=self._tb_purge_step)
-            self._tb_purge_step = None  # once: a second run() of this trainer continues its own events
+        writer = self._open_writer()
         obs = self.env.reset()
         masks = np.zeros(E, dtype=np.float32)
         episode_reward = np.zeros(E)
@@ -238,45 +236,14 @@ class Trainer:
         last_stats: dict = {}
         while self.ppo.update_count < total:
             t0 = time.monotonic()
-            rollout.start(obs, self.agent.state, masks)
-            ended: list[dict] = []
             imitate = cfg.imitation.active(self.ppo.update_count)
             beta = cfg.imitation.beta(self.ppo.update_count) if imitate else 0.0
-            if not imitate and getattr(self.env, "oracle_labels", False):
-                self.env.oracle_labels = False  # PPO from here on: no labels to compute per decision
-            for _ in range(T):
-                actions, log_probs, values = self.agent.act(obs)
-                if imitate:  # DAgger: the oracle acts with probability beta
-                    actions, _ = mix_actions(actions, obs["oracle"], beta, self.mix_rng)
-                obs, reward, done, info = self.env.step(actions)
-                rollout.add(actions, log_probs, values, reward, done, obs)
-                self.agent.episode_ended(done)
-                episode_reward += reward
-                for e, m in info.get("metrics", {}).items():
-                    ended.append({**m, "reward": float(episode_reward[e])})
-                    episode_reward[e] = 0.0
-            if self.world > 1:  # decisions count every process, so do episodes and their metrics
-                ended = gather_episodes(ended, self.world)
-            self.recent.extend(ended)
-            self.episodes_done += len(ended)
-            masks = rollout.masks[T].copy()
-            with torch.no_grad():
-                _, last_values, _, _ = self.policy(to_tensors(obs, self.device), self.agent.state, self.agent.masks)
-            rollout.values[T] = last_values.cpu().numpy()
-            stats = self.ppo.update(rollout, imitate=imitate)
-            stats["beta"] = beta
-            if imitate and cfg.imitation.replay:
-                replayed = [self.ppo.update(r, replay=True)["imitation_accuracy"] for r in self.replay]
-                stats["replay_accuracy"] = float(np.mean(replayed)) if replayed else float("nan")
-                self.replay.append(rollout.copy())
+            obs, masks = self._collect(rollout, obs, masks, episode_reward, imitate, beta)
+            stats = self._update(rollout, imitate, beta)
             self.decisions += T * E * self.world
             self.elapsed = time.monotonic() - start
             rate = T * E * self.world / max(time.monotonic() - t0, 1e-9)
-            out_of_time = cfg.train.max_minutes > 0 and self.elapsed > 60 * cfg.train.max_minutes
-            if self.world > 1:  # every process stops after the same update, or one waits for the others forever
-                flag = torch.tensor([int(out_of_time)], device=self.device)
-                dist.all_reduce(flag, op=dist.ReduceOp.MAX)
-                out_of_time = bool(flag.item())
+            out_of_time = self._out_of_time()
             n = self.ppo.update_count
             validating = n % cfg.train.val_every == 0 or (n == total and self.validate_at_end) or out_of_time
             if self.rank != 0:
@@ -285,53 +252,9 @@ class Trainer:
                 if out_of_time:
                     break
                 continue
-            recent = list(self.recent)
-            row = {
-                "update": self.ppo.update_count,
-                "decisions": self.decisions,
-                "elapsed_s": round(self.elapsed, 1),
-                "decisions_per_s": round(rate, 1),
-                "episodes": self.episodes_done,
-                "reward": np.mean([r["reward"] for r in recent]) if recent else float("nan"),
-                "spl": np.mean([r["spl"] for r in recent]) if recent else float("nan"),
-                "sr": np.mean([r["success"] for r in recent]) if recent else float("nan"),
-                "sna": np.mean([r["sna"] for r in recent]) if recent else float("nan"),
-                "distance_to_goal": np.mean([r["distance_to_goal"] for r in recent]) if recent else float("nan"),
-                **stats,
-            }
-            self._csv("train.csv", TRAIN_FIELDS, row)
-            for k in ("reward", "spl", "sr", "sna", "distance_to_goal", "decisions_per_s", *stats):
-                if k in row and np.isfinite(row[k]):
-                    writer.add_scalar(f"train/{k}", row[k], self.decisions)
-            bar.update(1)
-            postfix = {"dps": f"{rate:.0f}", "R": f"{row['reward']:.2f}", "SPL": f"{row['spl']:.2f}"}
-            postfix["SR"] = f"{row['sr']:.2f}"
-            if imitate:
-                postfix.update(acc=f"{stats['imitation_accuracy']:.2f}", beta=f"{beta:.2f}")
-            bar.set_postfix(postfix)
-            last_stats = row
+            last_stats = self._log(writer, bar, stats, rate, imitate, beta)
             if validating:
-                val = self.validate()
-                self._csv(
-                    "val.csv",
-                    VAL_FIELDS,
-                    {
-                        "update": n,
-                        "decisions": self.decisions,
-                        "elapsed_s": round(self.elapsed, 1),
-                        "episodes": cfg.train.val_episodes,
-                        "spl": val["spl"],
-                        "sr": val["success"],
-                        "sna": val["sna"],
-                        "distance_to_goal": val["distance_to_goal"],
-                    },
-                )
-                for k, v in val.items():
-                    writer.add_scalar(f"val/{k}", v, self.decisions)
-                score = val_score(val)
-                if self.best_score is None or score > self.best_score:
-                    self.best_spl, self.best_score = val["spl"], score
-                    self.save("best.pt")
+                self._validate_and_log(writer)
             if n % cfg.train.checkpoint_every == 0 or n == total or out_of_time:
                 self.save()
             if out_of_time:
@@ -341,6 +264,137 @@ class Trainer:
         if writer is not None:
             writer.close()
         return last_stats
+
+    def _open_writer(self):
+        """Process 0's TensorBoard writer (None elsewhere); a resumed run purges the events a
+        killed run logged after its checkpoint."""
+        if self.rank != 0:
+            return None
+        self.out.mkdir(parents=True, exist_ok=True)
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(self.out / "tb"), purge_step=self._tb_purge_step)
+        self._tb_purge_step = None  # once: a second run() of this trainer continues its own events
+        return writer
+
+    def _collect(
+        self,
+        rollout: Rollout,
+        obs: dict[str, np.ndarray],
+        masks: np.ndarray,
+        episode_reward: np.ndarray,
+        imitate: bool,
+        beta: float,
+    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Step the environments for one rollout (with DAgger, the oracle acts with probability
+        ``beta``), record the episodes that ended (every process's) and bootstrap the last value.
+        ``episode_reward`` (per env) is updated in place. Returns the last observation and masks."""
+        T = rollout.T
+        rollout.start(obs, self.agent.state, masks)
+        ended: list[dict] = []
+        if not imitate and getattr(self.env, "oracle_labels", False):
+            self.env.oracle_labels = False  # PPO from here on: no labels to compute per decision
+        for _ in range(T):
+            actions, log_probs, values = self.agent.act(obs)
+            if imitate:  # DAgger: the oracle acts with probability beta
+                actions, _ = mix_actions(actions, obs["oracle"], beta, self.mix_rng)
+            obs, reward, done, info = self.env.step(actions)
+            rollout.add(actions, log_probs, values, reward, done, obs)
+            self.agent.episode_ended(done)
+            episode_reward += reward
+            for e, m in info.get("metrics", {}).items():
+                ended.append({**m, "reward": float(episode_reward[e])})
+                episode_reward[e] = 0.0
+        if self.world > 1:  # decisions count every process, so do episodes and their metrics
+            ended = gather_episodes(ended, self.world)
+        self.recent.extend(ended)
+        self.episodes_done += len(ended)
+        masks = rollout.masks[T].copy()
+        with torch.no_grad():
+            _, last_values, _, _ = self.policy(to_tensors(obs, self.device), self.agent.state, self.agent.masks)
+        rollout.values[T] = last_values.cpu().numpy()
+        return obs, masks
+
+    def _update(self, rollout: Rollout, imitate: bool, beta: float) -> dict:
+        """The PPO (or imitation) update on the rollout, then DAgger's replay of earlier labelled
+        rollouts; the update's statistics."""
+        stats = self.ppo.update(rollout, imitate=imitate)
+        stats["beta"] = beta
+        if imitate and self.config.imitation.replay:
+            replayed = [self.ppo.update(r, replay=True)["imitation_accuracy"] for r in self.replay]
+            stats["replay_accuracy"] = float(np.mean(replayed)) if replayed else float("nan")
+            self.replay.append(rollout.copy())
+        return stats
+
+    def _out_of_time(self) -> bool:
+        """Whether the time budget (``train.max_minutes``) is spent; with DD-PPO, on any process,
+        so that every process stops after the same update (or one waits for the others forever)."""
+        cfg = self.config
+        out_of_time = cfg.train.max_minutes > 0 and self.elapsed > 60 * cfg.train.max_minutes
+        if self.world > 1:
+            flag = torch.tensor([int(out_of_time)], device=self.device)
+            dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+            out_of_time = bool(flag.item())
+        return out_of_time
+
+    def _log(self, writer, bar: tqdm, stats: dict, rate: float, imitate: bool, beta: float) -> dict:
+        """Process 0: the train.csv row of this update (means over the last 50 episodes, the
+        update's statistics), its TensorBoard scalars and the progress bar. Returns the row."""
+        recent = list(self.recent)
+
+        def mean(key: str) -> float:
+            return np.mean([r[key] for r in recent]) if recent else float("nan")
+
+        row = {
+            "update": self.ppo.update_count,
+            "decisions": self.decisions,
+            "elapsed_s": round(self.elapsed, 1),
+            "decisions_per_s": round(rate, 1),
+            "episodes": self.episodes_done,
+            "reward": mean("reward"),
+            "spl": mean("spl"),
+            "sr": mean("success"),
+            "sna": mean("sna"),
+            "distance_to_goal": mean("distance_to_goal"),
+            **stats,
+        }
+        self._csv("train.csv", TRAIN_FIELDS, row)
+        for k in ("reward", "spl", "sr", "sna", "distance_to_goal", "decisions_per_s", *stats):
+            if k in row and np.isfinite(row[k]):
+                writer.add_scalar(f"train/{k}", row[k], self.decisions)
+        bar.update(1)
+        postfix = {"dps": f"{rate:.0f}", "R": f"{row['reward']:.2f}", "SPL": f"{row['spl']:.2f}"}
+        postfix["SR"] = f"{row['sr']:.2f}"
+        if imitate:
+            postfix.update(acc=f"{stats['imitation_accuracy']:.2f}", beta=f"{beta:.2f}")
+        bar.set_postfix(postfix)
+        return row
+
+    def _validate_and_log(self, writer) -> None:
+        """Process 0: validate (every process runs its share), log val.csv and the TensorBoard
+        scalars, and keep ``best.pt`` when the validation ranks best by :func:`val_score`."""
+        cfg = self.config
+        val = self.validate()
+        self._csv(
+            "val.csv",
+            VAL_FIELDS,
+            {
+                "update": self.ppo.update_count,
+                "decisions": self.decisions,
+                "elapsed_s": round(self.elapsed, 1),
+                "episodes": cfg.train.val_episodes,
+                "spl": val["spl"],
+                "sr": val["success"],
+                "sna": val["sna"],
+                "distance_to_goal": val["distance_to_goal"],
+            },
+        )
+        for k, v in val.items():
+            writer.add_scalar(f"val/{k}", v, self.decisions)
+        score = val_score(val)
+        if self.best_score is None or score > self.best_score:
+            self.best_spl, self.best_score = val["spl"], score
+            self.save("best.pt")
 
 
 def drop_rows_after(path: Path, update: int) -> int:

@@ -8,7 +8,7 @@ import torch
 
 from avgen_policy.agent import Agent
 from avgen_policy.networks import STOP_INDEX, AVNav, AVWaN, ModelConfig
-from avgen_policy.ppo import PPO, PPOConfig, Rollout, gae, ppo_losses
+from avgen_policy.ppo import PPO, PPOConfig, Rollout, explained_variance, gae, ppo_losses
 
 SMALL = ModelConfig(hidden=16, map_size=48, audio_channels=(4, 4, 4))
 
@@ -25,6 +25,18 @@ def test_gae_matches_a_hand_computation():
     adv, ret = gae(rewards, values, dones, gamma, lam)
     assert adv[:, 0] == pytest.approx([a0, a1, a2], abs=1e-6)
     assert ret[:, 0] == pytest.approx([a0 + 0.5, a1 + 0.2, a2 + 0.1], abs=1e-6)
+
+
+def test_explained_variance_by_hand():
+    returns = np.array([[1.0, 2.0], [3.0, 4.0]])  # Var = 1.25
+    assert explained_variance(returns, returns) == 1.0  # perfect values
+    assert explained_variance(np.full((2, 2), 2.5), returns) == 0.0  # the mean return: explains nothing
+    # errors (0.5, -0.5, 0.5, -0.5): Var 0.25 -> 1 - 0.25 / 1.25
+    values = returns + np.array([[-0.5, 0.5], [-0.5, 0.5]])
+    assert explained_variance(values, returns) == pytest.approx(0.8)
+    assert explained_variance(-returns, returns) == pytest.approx(1 - 5.0 / 1.25)  # worse than the mean: negative
+    assert np.isnan(explained_variance(np.array([0.0, 1.0]), np.array([2.0, 2.0])))  # returns do not vary
+    assert isinstance(explained_variance(values.astype(np.float32), returns.astype(np.float32)), float)
 
 
 def test_clipped_surrogate_and_value_loss_by_hand():
@@ -144,8 +156,14 @@ def test_update_reports_the_stop_probability_of_the_rollout(stop_bias):
     with torch.no_grad():
         logits, _, _ = policy.forward_sequence(obs, rollout.state0, torch.from_numpy(rollout.masks[:T]))
     expected = float(torch.softmax(logits, -1)[..., STOP_INDEX].mean())
-    stats = PPO(policy, PPOConfig(num_envs=E, num_steps=T, epochs=1, minibatches=1)).update(rollout)
+    cfg = PPOConfig(num_envs=E, num_steps=T, epochs=1, minibatches=1)
+    stats = PPO(policy, cfg).update(rollout)
     assert stats["stop_prob"] == pytest.approx(expected, rel=1e-5)
+    # the explained variance of the update's batch: values all 0 here explain nothing of the returns
+    _, returns = gae(rollout.rewards, rollout.values, rollout.dones, cfg.gamma, cfg.gae_lambda)
+    assert np.var(returns) > 0
+    assert stats["explained_variance"] == explained_variance(rollout.values[:T], returns)
+    assert stats["explained_variance"] == pytest.approx(0.0, abs=1e-9)
     if stop_bias == -12.0:
         assert stats["stop_prob"] < 1e-5
     else:
