@@ -220,6 +220,20 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     )
 
 
+def test_shipped_cards_are_ship_models_and_point_to_the_reasons_of_the_presets() -> None:
+    """A regenerated card keeps nothing written by hand, so the reasons behind the presets live in
+    docs/presets.md and every card points there."""
+    from avgen_policy.tools.ship_model import PRESETS_POINTER, SOURCE_MODELS, markdown
+
+    assert (Path(__file__).resolve().parents[3] / "docs" / "presets.md").is_file()
+    cards = sorted(SOURCE_MODELS.glob("*.json"))
+    assert {c.stem for c in cards} >= {"av_nav", "av_wan", "av_gen"}
+    for card in cards:
+        md = markdown(json.loads(card.read_text()))
+        assert PRESETS_POINTER in md
+        assert card.with_suffix(".md").read_text() == md, f"{card.stem}.md differs from ship_model's card"
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [

@@ -9,5 +9,5 @@ base:
   augment: {mixup: true, reverse: true, alpha: 1.0, reverse_prob: 0.5}
 presets:
   cpu:
-    # AFSO samples 32 of each minibatch's 64 steps (with 128 or more it took them all: no batch sampling)
+    # AFSO samples 32 of each minibatch's 64 steps; reasons: docs/presets.md
     afso: {batch: 32}

@@ -14,10 +14,7 @@ presets:
     ppo: {num_envs: 5, num_steps: 150, updates: 10000}
     train: {val_every: 100, val_episodes: 500, checkpoint_every: 50}
   cpu:
-    # The recipe for one CPU core per run (both agents train at once on a 2-core machine), applied
-    # identically to AV-WaN and AV-GeN. Departures from the thesis (reasons and history: the model cards):
-    # a DAgger warm start from the geodesic waypoint oracle (imitation), then PPO; uncapped training
-    # episodes; a small network and a 64 x 64 map; a denser reward; lr and clip decay to a floor.
+    # one core per run, the same recipe as av_gen (DAgger warm start, then PPO); reasons: docs/presets.md
     env: {num_scenes: 59, map_crop: 192, map_pool: 3, max_geodesic: 0.0, distance_reward_scale: 1.0,
           wrong_stop_distance_scale: 0.25}
     model: {hidden: 128, map_size: 64}

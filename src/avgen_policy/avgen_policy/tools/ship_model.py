@@ -36,6 +36,10 @@ from avgen_sim.errors import AvgenError
 
 SOURCE_MODELS = Path(__file__).resolve().parents[1] / "models"
 SPLITS = ("test_unheard", "test_heard")
+PRESETS_POINTER = (
+    "Why the presets are as they are (the reasons and measurements behind each `cpu` setting): "
+    "`docs/presets.md` in the repository; what was tried and when: `CHANGELOG.md`."
+)
 
 
 def pick_checkpoint(run: Path, which: str = "best") -> Path:
@@ -209,6 +213,7 @@ def markdown(card: dict) -> str:
     if card.get("departures"):
         lines += ["", "Departures from the thesis (the config's `paper` preset -> this model):", ""]
         lines += [f"- `{d}`" for d in card["departures"]]
+    lines += ["", PRESETS_POINTER]
     if card.get("curves"):
         lines += ["", f"Learning curves against decisions and wall time: `{card['curves']}`."]
     lines += ["", "Reproduce:", "", "```bash"]
