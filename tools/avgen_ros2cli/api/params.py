@@ -122,3 +122,23 @@ def set_parameter(cli: CliNode, node: str, name: str, value: ParameterValue) -> 
 def describe_parameters(cli: CliNode, node: str, names: list[str]) -> list[Any]:
     request = DescribeParameters.Request(names=names)
     return list(cli.call(DescribeParameters, f"{node}/describe_parameters", request, SERVICE_TIMEOUT).descriptors)
+
+
+def describe_lines(descriptor: Any) -> list[str]:
+    """``ros2 param describe``'s lines for one ParameterDescriptor, as ros2param prints them: the
+    description only when there is one, ``Constraints:`` always, then read-only, the first range
+    (its step only when nonzero) and the additional constraints, each only when set."""
+    lines = [f"Parameter name: {descriptor.name}", f"  Type: {TYPE_NAMES.get(descriptor.type, 'unknown')}"]
+    if descriptor.description:
+        lines.append(f"  Description: {descriptor.description}")
+    lines.append("  Constraints:")
+    if descriptor.read_only:
+        lines.append("    Read only: true")
+    ranges = list(descriptor.floating_point_range) + list(descriptor.integer_range)
+    if ranges:
+        lines += [f"    Min value: {ranges[0].from_value}", f"    Max value: {ranges[0].to_value}"]
+        if ranges[0].step:
+            lines.append(f"    Step: {ranges[0].step}")
+    if descriptor.additional_constraints:
+        lines.append(f"    Additional constraints: {descriptor.additional_constraints}")
+    return lines
