@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 import sys
 
-from avgen_ros2cli.api.bags import Bag, BagError, format_info, is_service_event
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag_path", help="Bag to open (a bag folder, or one .mcap / .db3 file).")
@@ -20,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> str | None:
+    from avgen_ros2cli.api.bags import Bag, BagError, format_info, is_service_event
+
     try:
         with Bag(args.bag_path) as bag:
             info = bag.info

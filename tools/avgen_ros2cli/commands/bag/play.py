@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from avgen_ros2cli.api.bag_transport import Player, PlayOptions
-from avgen_ros2cli.api.bags import BagError
-
 
 def _positive(value: str) -> float:
     try:
@@ -63,6 +60,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> str | None:
+    from avgen_ros2cli.api.bag_transport import Player, PlayOptions
+    from avgen_ros2cli.api.bags import BagError
+
     options = PlayOptions(
         bag=args.bag_path,
         rate=args.rate,

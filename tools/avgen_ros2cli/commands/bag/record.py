@@ -5,9 +5,6 @@ from __future__ import annotations
 import argparse
 import time
 
-from avgen_ros2cli.api.bag_transport import Recorder, RecordOptions
-from avgen_ros2cli.api.bags import BagError
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("topics", nargs="*", default=[], metavar="TOPIC", help="Topics to record.")
@@ -48,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> str | None:
+    from avgen_ros2cli.api.bag_transport import Recorder, RecordOptions
+    from avgen_ros2cli.api.bags import BagError
+
     topics = list(args.topics) + list(args.more_topics)
     if not args.all and not topics:
         return "[ERROR] [ros2bag]: Need to specify at least one topic, or --all"

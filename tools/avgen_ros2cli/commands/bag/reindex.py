@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from avgen_ros2cli.api.bags import BagError, reindex
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("bag_path", help="Bag folder to reindex.")
@@ -15,6 +13,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> str | None:
+    from avgen_ros2cli.api.bags import BagError, reindex
+
     try:
         info, repaired = reindex(args.bag_path)
     except BagError as exc:
