@@ -3,15 +3,19 @@
 One peer node of this test process (its own Context, executor on a background thread) publishes
 every avgen message type, a 20 Hz topic and a latched map, subscribes to what the tests
 publish, and has parameters it reads at run time. The commands run as separate processes, as a
-user runs them; independent ones run concurrently to keep the file quick. Every wait is on a
-condition (discovery, a message, a printed line) with a timeout.
+user runs them (the list and info verbs through the daemon they start, stopped at the end);
+independent ones run concurrently to keep the file quick. Every wait is on a condition
+(discovery, a message, a printed line) with a timeout.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import shutil
 import signal
 import subprocess
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -43,7 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 ROS2 = str(ROOT / "tools" / "bin" / "ros2")
 PEER = "avgen_cli_peer"
 SPIN = "15"  # --spin-time for lookups: the most a command waits for its topic / node (returns when found)
-LIST_SPIN = "5"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's)
+LIST_SPIN = "5"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's, where no daemon answers)
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 HZ = 20.0
@@ -208,6 +212,25 @@ class Peer:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def daemon_stopped_at_the_end():
+    """The list and info verbs start the `ros2` daemon (in a runtime directory of this file's
+    own); it is stopped when the file's tests are done."""
+    run_dir = tempfile.mkdtemp(prefix="avgen-daemon-")
+    before = os.environ.get("AVGEN_ROS2_DAEMON_DIR")
+    os.environ["AVGEN_ROS2_DAEMON_DIR"] = run_dir
+    try:
+        yield
+    finally:
+        stop = ros2("daemon", "stop")
+        if before is None:
+            os.environ.pop("AVGEN_ROS2_DAEMON_DIR")
+        else:
+            os.environ["AVGEN_ROS2_DAEMON_DIR"] = before
+        shutil.rmtree(run_dir, ignore_errors=True)  # a daemon whose socket file is gone exits, too
+        assert stop.returncode == 0, stop.stdout + stop.stderr
 
 
 @pytest.fixture(scope="module")

@@ -1,11 +1,13 @@
 """A short-lived node for one ``ros2`` command, graph queries, discovery waits and QoS choice.
 
 ros2cli's verbs either ask its daemon or start a ``DirectNode`` that spins for ``--spin-time``
-(0.5 s) so discovery can happen. There is no daemon here, so every command starts a hidden node
-(``_ros2cli_<pid>``) on a Context of its own. Verbs that list the whole graph spin for the spin
-time, as ros2cli does without its daemon; verbs that look for one topic, node or service wait on
-that condition and return as soon as it holds (at most ``--spin-time``, default 5 s), so they
-are both quick and robust on a loaded machine.
+(0.5 s) so discovery can happen. Here the list and info verbs ask the daemon
+(``avgen_ros2cli.api.graphview``); the others, and those with ``--no-daemon``, start a hidden
+node (``_ros2cli_<pid>``) on a Context of its own. A listing made with it waits until the graph
+has settled (``GraphSettler``: the same rule a new daemon follows before its first answer), or
+spins exactly ``--spin-time`` when that is given; verbs that look for one topic, node or service
+wait on that condition and return as soon as it holds (at most ``--spin-time``, default 5 s), so
+they are both quick and robust on a loaded machine.
 """
 
 from __future__ import annotations
@@ -27,8 +29,23 @@ from rclpy.qos import QoSDurabilityPolicy, QoSPresetProfiles, QoSProfile, QoSRel
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rclpy.validate_full_topic_name import validate_full_topic_name
 
+from avgen_ros2cli.api.graphview import (
+    BY_NODE,
+    Endpoint,
+    NodeName,
+    absolute_name,  # noqa: F401 - the verbs import it from here
+    node_name,
+    node_name_is_hidden,
+)
 from avgen_ros2cli.api.messages import get_message
-from avgen_ros2cli.api.options import LIST_SPIN_TIME
+from avgen_ros2cli.api.options import (
+    DISCOVERY_HORIZON,
+    LIST_SPIN_TIME,
+    SETTLE_QUIET,
+    SETTLE_STEP,
+    SETTLE_TIMEOUT,
+    explicit_spin_time,
+)
 
 NODE_NAME_PREFIX = "_ros2cli"
 HIDDEN_NODE_PREFIX = "_"
@@ -36,14 +53,78 @@ UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"  # what rmw reports before a node's gr
 STEP = 0.05  # spin granularity: how quickly a wait notices its condition (and Ctrl-C)
 
 
-class NodeName(NamedTuple):
-    name: str
-    namespace: str
-    full_name: str
+class GraphSnapshot(NamedTuple):
+    nodes: tuple
+    topics: tuple
+    services: tuple
+    endpoints: tuple  # per topic: (endpoint type, node name, node namespace) of each endpoint
+
+    def unnamed(self) -> int:
+        """Endpoints whose node's graph information has not arrived yet."""
+        return sum(name == UNKNOWN_NODE_NAME for _, ends in self.endpoints for _, name, _ in ends)
 
 
-def absolute_name(name: str) -> str:
-    return name if name.startswith("/") else "/" + name
+def graph_snapshot(node: Node) -> GraphSnapshot:
+    """What a node sees of the graph, comparable between two moments."""
+    topics = tuple(sorted((n, tuple(t)) for n, t in node.get_topic_names_and_types()))
+    endpoints = []
+    for topic, _ in topics:
+        infos = [*node.get_publishers_info_by_topic(topic), *node.get_subscriptions_info_by_topic(topic)]
+        endpoints.append((topic, tuple(sorted((int(i.endpoint_type), i.node_name, i.node_namespace) for i in infos))))
+    return GraphSnapshot(
+        nodes=tuple(sorted(node.get_node_names_and_namespaces())),
+        topics=topics,
+        services=tuple(sorted((n, tuple(t)) for n, t in node.get_service_names_and_types())),
+        endpoints=tuple(endpoints),
+    )
+
+
+class GraphSettler:
+    """Decides when a new node has discovered the graph: ``DISCOVERY_HORIZON`` s after ``started``
+    (the node's creation), nothing changed for ``SETTLE_QUIET`` s and every endpoint has its
+    node's name; at most ``SETTLE_TIMEOUT`` s. Call ``step()`` every ``SETTLE_STEP`` s or so."""
+
+    def __init__(
+        self,
+        node: Node,
+        started: float,
+        horizon: float = DISCOVERY_HORIZON,
+        quiet: float = SETTLE_QUIET,
+        timeout: float = SETTLE_TIMEOUT,
+    ) -> None:
+        self.node, self.started = node, started
+        self.horizon, self.quiet, self.timeout = horizon, quiet, timeout
+        self.snapshot = graph_snapshot(node)
+        self.changed = time.monotonic()
+        self.history: list[str] = []  # each change: when, and the counts after it
+        self.settled_after: float | None = None
+
+    def step(self) -> bool:
+        """Compare the graph with the last look; True once it has settled."""
+        if self.settled_after is not None:
+            return True
+        snapshot = graph_snapshot(self.node)
+        now = time.monotonic()
+        if snapshot != self.snapshot:
+            self.snapshot, self.changed = snapshot, now
+            ends = sum(len(e) for _, e in snapshot.endpoints)
+            self.history.append(
+                f"{now - self.started:.2f} s: {len(snapshot.nodes)}n {len(snapshot.topics)}t {ends}e"
+                + (f" ({snapshot.unnamed()} unnamed)" if snapshot.unnamed() else "")
+            )
+        age = now - self.started
+        quiet = now - self.changed >= self.quiet and not snapshot.unnamed()
+        if (age >= self.horizon and quiet) or age >= self.timeout:
+            self.settled_after = age
+            return True
+        return False
+
+    def describe(self) -> str:
+        s = self.snapshot
+        return (
+            f"graph settled after {self.settled_after or 0.0:.2f} s: {len(s.nodes)} nodes, {len(s.topics)} topics, "
+            f"{len(s.services)} services; changes (nodes, topics, endpoints) at {', '.join(self.history) or '-'}"
+        )
 
 
 class CliNode:
@@ -92,6 +173,22 @@ class CliNode:
         discovered at about the same time, and this gives them the time ros2cli would.
         """
         self.spin_for(self.started + seconds - time.monotonic())
+
+    def settle_graph(self) -> GraphSettler:
+        """Spin until the graph has settled (``GraphSettler``'s rule)."""
+        settler = GraphSettler(self.node, self.started)
+        while not settler.step():
+            self.spin_for(SETTLE_STEP)
+        return settler
+
+    def discover(self, args: argparse.Namespace | None = None) -> None:
+        """Before a whole-graph listing: spin exactly ``--spin-time`` when it is given (ros2cli's
+        meaning), else until the graph has settled."""
+        fixed = explicit_spin_time(args) if args is not None else None
+        if fixed is not None:
+            self.spin_for(fixed)
+        else:
+            self.settle_graph()
 
     def spin_until(self, condition: Callable[[], bool], timeout: float | None) -> bool:
         """Spin until ``condition()`` holds (True) or ``timeout`` s pass (False); None: no limit."""
@@ -146,12 +243,8 @@ class CliNode:
         return self.spin_until(named, timeout)
 
     def node_names(self, include_hidden: bool = False) -> list[NodeName]:
-        names = []
-        for name, namespace in self.node.get_node_names_and_namespaces():
-            if not include_hidden and (not name or name.startswith(HIDDEN_NODE_PREFIX)):
-                continue
-            names.append(NodeName(name, namespace, namespace + ("" if namespace.endswith("/") else "/") + name))
-        return names
+        names = [node_name(n, ns) for n, ns in self.node.get_node_names_and_namespaces()]
+        return [n for n in names if include_hidden or not node_name_is_hidden(n.name)]
 
     def wait_for_node(self, full_name: str, timeout: float, include_hidden: bool = True) -> list[NodeName]:
         """Every discovered node called ``full_name`` (empty after ``timeout`` s without one)."""
@@ -167,6 +260,34 @@ class CliNode:
 
     def service_names(self) -> set[str]:
         return {name for name, _ in self.node.get_service_names_and_types()}
+
+    def service_names_and_types(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
+        found = self.node.get_service_names_and_types()
+        return sorted((n, t) for n, t in found if include_hidden or not topic_or_service_is_hidden(n))
+
+    def count_publishers(self, topic: str) -> int:
+        return self.node.count_publishers(topic)
+
+    def count_subscribers(self, topic: str) -> int:
+        return self.node.count_subscribers(topic)
+
+    def topic_counts(self, topics: list[str]) -> list[tuple[int, int]]:
+        return [(self.node.count_publishers(t), self.node.count_subscribers(t)) for t in topics]
+
+    def endpoints(self, topic: str, publishers: bool) -> list[Endpoint]:
+        """The publishers (or subscriptions) of ``topic``, each with ``topic info -v``'s text."""
+        get = self.node.get_publishers_info_by_topic if publishers else self.node.get_subscriptions_info_by_topic
+        return [Endpoint(i.node_name, i.node_namespace, str(i)) for i in get(topic)]
+
+    def names_and_types_by_node(self, kind: str, name: str, namespace: str) -> list[tuple[str, list[str]]]:
+        """``kind`` (one of ``graphview.BY_NODE``) of one node, e.g. its publishers."""
+        from rclpy.action import graph as action_graph
+
+        if kind not in BY_NODE:
+            raise ValueError(f"unknown kind {kind!r}")
+        if kind.startswith("action_"):
+            return getattr(action_graph, f"get_{kind}_names_and_types_by_node")(self.node, name, namespace)
+        return getattr(self.node, f"get_{kind}_names_and_types_by_node")(name, namespace)
 
     def call(self, srv_type: Any, service: str, request: Any, timeout: float) -> Any:
         """One service call; RuntimeError in ros2cli's words when it is unavailable or fails."""

@@ -9,8 +9,20 @@ from __future__ import annotations
 
 import argparse
 
-LIST_SPIN_TIME = 0.5  # ros2cli's DirectNode default
+LIST_SPIN_TIME = 0.5  # ros2cli's DirectNode default (lookups settle this long after they succeed)
 LOOKUP_TIMEOUT = 5.0  # the most a verb waits for the one topic / node / service it needs
+
+# Discovering the whole graph (a listing without the daemon, or a daemon that just started):
+# wait until it stops changing. A participant that is already running answers a new one only at
+# its next periodic announcement (Fast DDS: every 3 s), and its endpoints and node names follow
+# a little later, so remote nodes keep appearing for up to about 3.5 s after the command's node
+# is created, with gaps of over 2 s between them (measured on 2 busy cores): the graph is taken
+# as settled once DISCOVERY_HORIZON has passed, nothing has changed for SETTLE_QUIET and no
+# endpoint still lacks its node's name; at most SETTLE_TIMEOUT.
+DISCOVERY_HORIZON = 4.0
+SETTLE_QUIET = 1.0
+SETTLE_STEP = 0.1  # how often the graph is compared while it settles
+SETTLE_TIMEOUT = 10.0
 
 QOS_PROFILES = [
     "unknown",
@@ -35,20 +47,25 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
         "--spin-time",
         type=float,
         default=None,
-        help=f"Spin time in seconds to wait for discovery (default: {LIST_SPIN_TIME:.1f} s for lists; a verb "
-        "that needs one topic, node or service stops waiting as soon as it is found, after at most "
-        f"{LOOKUP_TIMEOUT:.0f} s)",
+        help="Spin time in seconds to wait for discovery (only applies when not using an already running "
+        "daemon; default: lists wait until the graph stops changing, at least "
+        f"{DISCOVERY_HORIZON:g} s and at most {SETTLE_TIMEOUT:g} s; a verb that needs one topic, node or service "
+        f"stops waiting as soon as it is found, after at most {LOOKUP_TIMEOUT:g} s)",
     )
     parser.add_argument("-s", "--use-sim-time", action="store_true", default=False, help="Enable ROS simulation time")
-    parser.add_argument(
-        "--no-daemon", action="store_true", help="Do not spawn nor use an already running daemon (always true here)"
-    )
+    parser.add_argument("--no-daemon", action="store_true", help="Do not spawn nor use an already running daemon")
 
 
 def list_spin_time(args: argparse.Namespace) -> float:
-    """How long a whole-graph listing spins before it answers."""
+    """A fixed spin time: ``--spin-time`` or ros2cli's 0.5 s (verbs that list the whole graph
+    through ``avgen_ros2cli.api.graphview.open_graph`` wait for it to settle instead)."""
     value = getattr(args, "spin_time", None)
     return LIST_SPIN_TIME if value is None else value
+
+
+def explicit_spin_time(args: argparse.Namespace) -> float | None:
+    """``--spin-time`` when given: a listing that discovers the graph itself spins exactly that long."""
+    return getattr(args, "spin_time", None)
 
 
 def lookup_timeout(args: argparse.Namespace) -> float:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from avgen_ros2cli.api.options import add_node_arguments, list_spin_time
+from avgen_ros2cli.api.options import add_node_arguments
 
 DUPLICATE_WARNING = (
     "WARNING: Be aware that there are nodes in the graph that share an exact name, which can have unintended "
@@ -20,11 +20,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> None:
-    from avgen_ros2cli.api.graph import CliNode
+    from avgen_ros2cli.api.graphview import open_graph
 
-    with CliNode(args) as cli:
-        cli.spin_for(list_spin_time(args))
-        names = sorted(n.full_name for n in cli.node_names(include_hidden=args.all))
+    with open_graph(args) as graph:
+        graph.discover(args)
+        names = sorted(n.full_name for n in graph.node_names(include_hidden=args.all))
     if args.count_nodes:
         print(len(names))
         return

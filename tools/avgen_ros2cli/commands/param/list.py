@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import re
 import sys
 
@@ -10,7 +11,6 @@ from avgen_ros2cli.api.options import (
     LOOKUP_TIMEOUT,
     add_node_arguments,
     add_node_name_arguments,
-    list_spin_time,
     lookup_timeout,
 )
 
@@ -31,27 +31,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> str | None:
     from avgen_ros2cli.api.graph import CliNode, NodeName
+    from avgen_ros2cli.api.graphview import open_graph
     from avgen_ros2cli.api.params import TYPE_NAMES, describe_parameters, find_node, list_parameters
 
     pattern = re.compile(args.filter[0]) if args.filter else None
-    with CliNode(args) as cli:
+    with contextlib.ExitStack() as stack:
         if args.node_name:
+            cli = stack.enter_context(CliNode(args))
             nodes = [find_node(cli, args.node_name, args.include_hidden_nodes, lookup_timeout(args))]
         else:
-            cli.spin_for(list_spin_time(args))
+            graph = stack.enter_context(open_graph(args))  # the daemon's graph, or a CliNode
+            graph.discover(args)
 
             def with_services() -> list[NodeName]:
-                services = cli.service_names()
-                found = cli.node_names(include_hidden=args.include_hidden_nodes)
+                services = graph.service_names()
+                found = graph.node_names(include_hidden=args.include_hidden_nodes)
                 return [n for n in found if f"{n.full_name}/list_parameters" in services]
 
             # A node's services are discovered shortly after the node: wait (bounded) until every
             # node has them. As ros2param, nodes without parameter services are left out.
-            cli.spin_until(
-                lambda: len(with_services()) == len(cli.node_names(args.include_hidden_nodes)),
+            graph.spin_until(
+                lambda: len(with_services()) == len(graph.node_names(args.include_hidden_nodes)),
                 LOOKUP_TIMEOUT,
             )
             nodes = with_services()
+            # The calls need a node of this command's own (it waits for each node's services).
+            cli = graph if isinstance(graph, CliNode) else stack.enter_context(CliNode(args))
         for node in sorted(set(nodes), key=lambda n: n.full_name):
             try:
                 names = sorted(list_parameters(cli, node.full_name, args.param_prefixes))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from avgen_ros2cli.api.options import add_node_arguments, list_spin_time
+from avgen_ros2cli.api.options import add_node_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,11 +17,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> None:
-    from avgen_ros2cli.api.graph import CliNode
+    from avgen_ros2cli.api.graphview import open_graph
 
-    with CliNode(args) as cli:
-        cli.spin_for(list_spin_time(args))
-        topics = [n for n, types in cli.topic_names_and_types(args.include_hidden_topics) if args.topic_type in types]
+    with open_graph(args) as graph:
+        graph.discover(args)
+        topics = [n for n, types in graph.topic_names_and_types(args.include_hidden_topics) if args.topic_type in types]
     if args.count_topics:
         print(len(topics))
     else:

@@ -20,24 +20,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> str | None:
-    from avgen_ros2cli.api.graph import CliNode
+    from avgen_ros2cli.api.graphview import open_graph
 
-    with CliNode(args) as cli:
-        topic = cli.expand_topic(args.topic_name)
-        types = cli.wait_for_topic(topic, lookup_timeout(args))
+    with open_graph(args) as graph:
+        topic = graph.expand_topic(args.topic_name)
+        types = graph.wait_for_topic(topic, lookup_timeout(args))
         if types is None:
             return f"Unknown topic '{args.topic_name}'"
-        cli.settle()
+        graph.settle()
         if args.verbose:  # an endpoint's node name arrives a moment after the endpoint itself
-            cli.wait_for_endpoint_names(topic, lookup_timeout(args))
+            graph.wait_for_endpoint_names(topic, lookup_timeout(args))
         end = "\n\n" if args.verbose else "\n"
         print(f"Type: {types[0] if len(types) == 1 else types}", end=end)
-        print(f"Publisher count: {cli.node.count_publishers(topic)}", end=end)
+        print(f"Publisher count: {graph.count_publishers(topic)}", end=end)
         if args.verbose:
-            for info in cli.node.get_publishers_info_by_topic(topic):
-                print(info, end=end)
-        print(f"Subscription count: {cli.node.count_subscribers(topic)}", end=end)
+            for endpoint in graph.endpoints(topic, publishers=True):
+                print(endpoint.text, end=end)
+        print(f"Subscription count: {graph.count_subscribers(topic)}", end=end)
         if args.verbose:
-            for info in cli.node.get_subscriptions_info_by_topic(topic):
-                print(info, end=end)
+            for endpoint in graph.endpoints(topic, publishers=False):
+                print(endpoint.text, end=end)
     return None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from avgen_ros2cli.api.options import add_node_arguments, list_spin_time
+from avgen_ros2cli.api.options import add_node_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,14 +27,13 @@ def _print_endpoints(rows: list[tuple[str, list[str], int, int]], publishers: bo
 
 
 def main(args: argparse.Namespace) -> None:
-    from avgen_ros2cli.api.graph import CliNode
+    from avgen_ros2cli.api.graphview import open_graph
 
-    with CliNode(args) as cli:
-        cli.spin_for(list_spin_time(args))
-        topics = cli.topic_names_and_types(include_hidden=args.include_hidden_topics)
-        rows = [
-            (name, types, cli.node.count_publishers(name), cli.node.count_subscribers(name)) for name, types in topics
-        ]
+    with open_graph(args) as graph:
+        graph.discover(args)
+        topics = graph.topic_names_and_types(include_hidden=args.include_hidden_topics)
+        counts = graph.topic_counts([name for name, _ in topics]) if args.verbose else [(0, 0)] * len(topics)
+        rows = [(name, types, n_pub, n_sub) for (name, types), (n_pub, n_sub) in zip(topics, counts, strict=True)]
     if args.count_topics:
         print(len(rows))
     elif args.verbose:

@@ -13,10 +13,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> str | None:
-    from avgen_ros2cli.api.graph import CliNode
+    from avgen_ros2cli.api.graphview import open_graph
 
-    with CliNode(args) as cli:
-        types = cli.wait_for_topic(cli.expand_topic(args.topic_name), lookup_timeout(args))
+    with open_graph(args) as graph:
+        types = graph.wait_for_topic(graph.expand_topic(args.topic_name), lookup_timeout(args))
     if types is None:
         return f"Unknown topic '{args.topic_name}'"
     for name in types:
