@@ -1,12 +1,14 @@
 """The workspace's `ros2 action` verbs against a live action server, with ros2cli's formats.
 
-No action type of the workspace exists yet, so the server uses test_msgs/action/Fibonacci (the
-ros-jazzy-test-msgs wheel; the file is skipped without it). The server (this test process, its
-own Context, a multi-threaded executor on a background thread) publishes feedback for each
-number, rejects negative orders, aborts order 13, and stops a goal that is cancelled; an action
+The server (this test process, its own Context, a multi-threaded executor on a background
+thread) serves the workspace's own avgen_msgs/action/FindSound on a name of its own (never the
+navigator's /avgen/find_sound) with a fake episode: feedback for each step, a result made from the
+goal (its episode id, ``reason`` "success"), a goal of split "reject" rejected, one of split
+"abort" aborted, one of split "long" paced slowly so that the test can cancel it. An action
 client node beside it is what `info` must list as the client. The commands run as separate
 processes, as a user runs them; independent ones run concurrently. Every wait is on a condition
-(a printed line, a process exit, a server event) with a timeout.
+(a printed line, a process exit, a server event) with a timeout; a listing, whose spin time is a
+fixed wait, spins briefly and runs again until it shows the action.
 """
 
 from __future__ import annotations
@@ -22,26 +24,57 @@ from typing import Any
 import pytest
 import rclpy
 import yaml
+from geometry_msgs.msg import Point
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
-Fibonacci = pytest.importorskip("test_msgs.action", reason="needs the ros-jazzy-test-msgs wheel").Fibonacci
+from avgen_msgs.action import FindSound
 
 pytestmark = pytest.mark.dds
 
 ROOT = Path(__file__).resolve().parents[1]
 ROS2 = str(ROOT / "tools" / "bin" / "ros2")
-ACTION = "/avgen_test/fibonacci"
-TYPE = "test_msgs/action/Fibonacci"
+ACTION = "/test_find_sound"
+TYPE = "avgen_msgs/action/FindSound"
 SERVER = "avgen_action_server_peer"
 CLIENT = "avgen_action_client_peer"
 SPIN = "15"  # --spin-time for lookups: the most a command waits for its action (returns when found)
-LIST_SPIN = "5"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's)
-ABORT_ORDER = 13
-LONG_ORDER = 40  # a goal the test cancels: 40 feedback steps of STEP s
+LIST_SPIN = "1"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's): run again until complete
+STEPS = 10  # the steps (feedback messages) of an episode, FAST_STEP s apart
+FAST_STEP = 0.05
+REJECT_SPLIT = "reject"
+ABORT_SPLIT = "abort"
+LONG_SPLIT = "long"  # a goal the test cancels: LONG_STEPS steps of STEP s
+LONG_STEPS = 40
 STEP = 0.25
+
+
+def episode_id(goal: Any) -> str:
+    return f"{goal.split}/{goal.index:04d}"
+
+
+def feedback(goal: Any, steps: int) -> Any:
+    """The fake episode's feedback after ``steps`` steps (exact in float32)."""
+    waypoint = Point(x=float(steps), y=float(goal.index))
+    return FindSound.Feedback(steps=steps, decisions=steps // 2, distance_travelled=0.25 * steps, waypoint=waypoint)
+
+
+def result(goal: Any, steps: int, reason: str) -> Any:
+    """The fake episode's result after ``steps`` steps, ended for ``reason``."""
+    success = reason == "success"
+    return FindSound.Result(
+        success=success,
+        spl=1.0 if success else 0.0,
+        soft_spl=0.75 if success else 0.25,
+        sna=0.5 if success else 0.0,
+        distance_to_goal=0.0 if success else 2.5,
+        actions=steps,
+        collisions=steps // 4,
+        episode_id=episode_id(goal),
+        reason=reason,
+    )
 
 
 class Peer:
@@ -53,17 +86,17 @@ class Peer:
         self.stop = threading.Event()
         self.cancel_requested = threading.Event()
         self.lock = threading.Lock()
-        self.finished: list[tuple[int, str]] = []  # (order, how the goal ended)
+        self.finished: list[tuple[str, str]] = []  # (episode id, how the goal ended)
         self.server = ActionServer(
             self.server_node,
-            Fibonacci,
+            FindSound,
             ACTION,
             self._execute,
-            goal_callback=lambda goal: GoalResponse.REJECT if goal.order < 0 else GoalResponse.ACCEPT,
+            goal_callback=lambda goal: GoalResponse.REJECT if goal.split == REJECT_SPLIT else GoalResponse.ACCEPT,
             cancel_callback=self._cancel,
             callback_group=ReentrantCallbackGroup(),
         )
-        self.client = ActionClient(self.client_node, Fibonacci, ACTION)
+        self.client = ActionClient(self.client_node, FindSound, ACTION)
         self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
         self.executor.add_node(self.server_node)
         self.executor.add_node(self.client_node)
@@ -78,26 +111,26 @@ class Peer:
         self.cancel_requested.set()
         return CancelResponse.ACCEPT
 
-    def _done(self, order: int, how: str, sequence: list[int]) -> Any:
+    def _done(self, goal: Any, how: str, steps: int, reason: str) -> Any:
         with self.lock:
-            self.finished.append((order, how))
-        return Fibonacci.Result(sequence=sequence)
+            self.finished.append((episode_id(goal), how))
+        return result(goal, steps, reason)
 
     def _execute(self, goal_handle: Any) -> Any:
-        order = goal_handle.request.order
-        sequence = [0, 1]
-        for i in range(1, order):
+        goal = goal_handle.request
+        slow = goal.split == LONG_SPLIT
+        steps = LONG_STEPS if slow else STEPS
+        for step in range(1, steps + 1):
             # Pacing of the server's work, not a wait of the test: feedback comes every STEP s.
-            if self.stop.wait(STEP if order == LONG_ORDER else 0.05) or goal_handle.is_cancel_requested:
+            if self.stop.wait(STEP if slow else FAST_STEP) or goal_handle.is_cancel_requested:
                 goal_handle.canceled()
-                return self._done(order, "canceled", sequence)
-            sequence.append(sequence[i] + sequence[i - 1])
-            goal_handle.publish_feedback(Fibonacci.Feedback(sequence=sequence))
-        if order == ABORT_ORDER:
+                return self._done(goal, "canceled", step - 1, "canceled")
+            goal_handle.publish_feedback(feedback(goal, step))
+        if goal.split == ABORT_SPLIT:
             goal_handle.abort()
-            return self._done(order, "aborted", sequence)
+            return self._done(goal, "aborted", steps, "max_steps")
         goal_handle.succeed()
-        return self._done(order, "succeeded", sequence)
+        return self._done(goal, "succeeded", steps, "success")
 
     def wait_for(self, condition: Callable[[], bool], timeout: float) -> bool:
         deadline = time.monotonic() + timeout
@@ -107,9 +140,9 @@ class Peer:
             self.stop.wait(0.02)
         return condition()
 
-    def ended(self, order: int) -> str | None:
+    def ended(self, episode: str) -> str | None:
         with self.lock:
-            return next((how for o, how in self.finished if o == order), None)
+            return next((how for e, how in self.finished if e == episode), None)
 
     def close(self) -> None:
         self.stop.set()
@@ -129,18 +162,42 @@ def peer():
     p.close()
 
 
-def ros2_all(commands: list[list[str]], timeout: float = 60) -> list[subprocess.CompletedProcess]:
-    """Run the commands concurrently; their results in order."""
-    procs = [subprocess.Popen([ROS2, *c], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in commands]
+Command = list[str] | tuple[list[str], Callable[[str], bool]]
+
+
+def _run(args: list[str], deadline: float) -> subprocess.CompletedProcess:
+    proc = subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    return subprocess.CompletedProcess([ROS2, *args], proc.returncode, out, err)
+
+
+def ros2_all(commands: list[Command], timeout: float = 60) -> list[subprocess.CompletedProcess]:
+    """Run the commands concurrently; their results in order.
+
+    A command given as ``(args, shows)`` is a whole-graph listing, whose ``--spin-time`` is a fixed
+    wait: instead of a spin time long enough for the slowest discovery, it spins LIST_SPIN and runs
+    again, while it succeeds without ``shows(stdout)`` (what the test waits for has not been
+    discovered yet), until ``timeout``; its last run is the result.
+    """
     deadline = time.monotonic() + timeout
-    results = []
-    for cmd, proc in zip(commands, procs, strict=True):
-        try:
-            out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, err = proc.communicate()
-        results.append(subprocess.CompletedProcess([ROS2, *cmd], proc.returncode, out, err))
+    results: list[Any] = [None] * len(commands)
+
+    def run(i: int, command: Command) -> None:
+        args, shows = command if isinstance(command, tuple) else (command, None)
+        while True:
+            results[i] = result = _run(args, deadline)
+            if shows is None or result.returncode != 0 or shows(result.stdout) or time.monotonic() >= deadline:
+                return
+
+    threads = [threading.Thread(target=run, args=(i, c), daemon=True) for i, c in enumerate(commands)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
     return results
 
 
@@ -155,13 +212,6 @@ def block(text: str, title: str, end: str) -> Any:
     return yaml.safe_load(text[start : text.index(end, start)].lstrip())
 
 
-def fibonacci(order: int) -> list[int]:
-    sequence = [0, 1]
-    for i in range(1, order):
-        sequence.append(sequence[i] + sequence[i - 1])
-    return sequence
-
-
 class Streaming:
     """A long-running command whose stdout lines are collected as they come."""
 
@@ -169,7 +219,8 @@ class Streaming:
         self.proc = subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines: list[str] = []
         self.cond = threading.Condition()
-        threading.Thread(target=self._read, daemon=True).start()
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
 
     def _read(self) -> None:
         for line in self.proc.stdout:
@@ -188,20 +239,26 @@ class Streaming:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
-        self.wait_for(lambda ls: False, 2)  # the reader has the last lines once stdout closed
-        return "\n".join(self.lines) + "\n"
+        self.reader.join(5)  # it has the last lines once stdout is closed
+        with self.cond:
+            return "\n".join(self.lines) + "\n"
+
+
+def goal_yaml(split: str, index: int = 0, seed: int = 0, timeout: float = 0.0) -> str:
+    """A FindSound goal as send_goal prints it (message_to_yaml: every field, in order)."""
+    return f"mode: 0\nsplit: {split}\nindex: {index}\nseed: {seed}\nmap_yaml: ''\nsound: ''\ntimeout: {timeout}\n"
 
 
 def test_get_action_from_a_type_name():
     from avgen_ros2cli.api.action import get_action
 
-    assert get_action(TYPE) is Fibonacci
-    assert get_action("test_msgs/Fibonacci") is Fibonacci
+    assert get_action(TYPE) is FindSound
+    assert get_action("avgen_msgs/FindSound") is FindSound
     for name, error in (
-        ("test_msgs/msg/Fibonacci", ValueError),
-        ("Fibonacci", ValueError),
-        ("no_such_pkg/action/Fibonacci", ModuleNotFoundError),
-        ("test_msgs/action/NoSuchAction", AttributeError),
+        ("avgen_msgs/msg/FindSound", ValueError),
+        ("FindSound", ValueError),
+        ("no_such_pkg/action/FindSound", ModuleNotFoundError),
+        ("avgen_msgs/action/NoSuchAction", AttributeError),
     ):
         with pytest.raises(error):
             get_action(name)
@@ -210,12 +267,12 @@ def test_get_action_from_a_type_name():
 def test_list_info_and_type(peer: Peer):
     listing, count, info, typed, kind, unknown = ros2_all(
         [
-            ["action", "list", "-t", "--spin-time", LIST_SPIN],
-            ["action", "list", "-c", "--spin-time", LIST_SPIN],
+            (["action", "list", "-t", "--spin-time", LIST_SPIN], lambda out: f"{ACTION} [{TYPE}]" in out.splitlines()),
+            (["action", "list", "-c", "--spin-time", LIST_SPIN], lambda out: out.strip() not in ("", "0")),
             ["action", "info", "--spin-time", SPIN, ACTION],
             ["action", "info", "-t", "--spin-time", SPIN, ACTION],
             ["action", "type", "--spin-time", SPIN, ACTION],
-            ["action", "info", "--spin-time", "1", "/avgen_test/no_such_action"],
+            ["action", "info", "--spin-time", "1", "/test_no_such_action"],
         ]
     )
     # Membership, not equality: another test process that drew the same ROS_DOMAIN_ID may add actions.
@@ -226,16 +283,17 @@ def test_list_info_and_type(peer: Peer):
         f"Action: {ACTION}\nAction clients: 1\n    /{CLIENT} [{TYPE}]\nAction servers: 1\n    /{SERVER} [{TYPE}]\n"
     )
     assert ok(kind) == f"{TYPE}\n"
-    assert ok(unknown) == "Action: /avgen_test/no_such_action\nAction clients: 0\nAction servers: 0\n"
+    assert ok(unknown) == "Action: /test_no_such_action\nAction clients: 0\nAction servers: 0\n"
 
 
 def test_send_goal_checks_its_arguments_first(capsys: pytest.CaptureFixture[str]):
     from avgen_ros2cli.cli import main
 
     # Both fail before any node is created, so they run in this process.
-    assert main(["action", "send_goal", ACTION, "test_msgs/action/NoSuchAction"]) == "The passed action type is invalid"
-    assert main(["action", "send_goal", ACTION, TYPE, "{orders: 3}"]) == (
-        "Failed to populate message fields: 'Fibonacci_Goal' object has no attribute 'orders'"
+    no_such_type = "avgen_msgs/action/NoSuchAction"
+    assert main(["action", "send_goal", ACTION, no_such_type]) == "The passed action type is invalid"
+    assert main(["action", "send_goal", ACTION, TYPE, "{splits: test_unheard}"]) == (
+        "Failed to populate message fields: 'FindSound_Goal' object has no attribute 'splits'"
     )
     assert (
         main(["action", "send_goal", ACTION, TYPE, "[3]"]) == "The passed value needs to be a dictionary in YAML format"
@@ -246,38 +304,75 @@ def test_send_goal_checks_its_arguments_first(capsys: pytest.CaptureFixture[str]
 def test_send_goal_prints_feedback_and_result(peer: Peer):
     feedback, aborted, rejected, no_server = ros2_all(
         [
-            ["action", "send_goal", "--feedback", ACTION, TYPE, "{order: 6}"],
-            ["action", "send_goal", ACTION, TYPE, f"order: {ABORT_ORDER}"],
-            ["action", "send_goal", ACTION, TYPE, "{order: -1}"],
-            ["action", "send_goal", "--server-timeout", "1", "/avgen_test/no_server", TYPE],
+            ["action", "send_goal", "--feedback", ACTION, TYPE, "{split: test_unheard, index: 7, timeout: 30}"],
+            ["action", "send_goal", ACTION, TYPE, f"split: {ABORT_SPLIT}"],
+            ["action", "send_goal", ACTION, TYPE, f"{{split: {REJECT_SPLIT}, index: 3}}"],
+            ["action", "send_goal", "--server-timeout", "1", "/test_no_server", TYPE],
         ]
     )
     text = ok(feedback)
-    assert text.startswith("Waiting for an action server to become available...\nSending goal:\n     order: 6\n\n")
-    lines = text.splitlines()
-    accepted = lines[4]
-    assert accepted.startswith("Goal accepted with ID: ") and len(accepted.split(": ")[1]) == 32, text
-    int(accepted.split(": ")[1], 16)
-    assert lines[5] == ""
-    # Feedback published before the command's subscription matched may be lost: at least one, each a
-    # prefix of the sequence, in order.
-    shown = [yaml.safe_load(part.split("\n\n")[0].lstrip())["sequence"] for part in text.split("\nFeedback:\n")[1:]]
-    assert shown and all(s == fibonacci(6)[: len(s)] for s in shown), text
-    assert [len(s) for s in shown] == sorted(len(s) for s in shown)
-    assert block(text, "Result", "\n\nGoal finished") == {"sequence": fibonacci(6)}
-    assert text.endswith("\n\nGoal finished with status: SUCCEEDED\n")
+    sent = goal_yaml("test_unheard", index=7, timeout=30.0)  # the integer 30 written into the float64
+    head = f"Waiting for an action server to become available...\nSending goal:\n     {sent}\n"
+    assert text.startswith(head), text  # ros2cli indents only the first line of the YAML
+    accepted = [line for line in text.splitlines() if line.startswith("Goal accepted with ID: ")]
+    assert len(accepted) == 1 and f"\n{accepted[0]}\n\n" in text, text
+    goal_id = accepted[0].removeprefix("Goal accepted with ID: ")
+    assert len(goal_id) == 32 and int(goal_id, 16) >= 0, text
+    # The rest: Feedback blocks, the Result, the status. The server's first feedback may reach the
+    # command before its answer to the goal (ros2cli's send_goal has the same race), so the
+    # accepted line can come after feedback; feedback published before the command's subscription
+    # matched may be lost: at least one, each the server's feedback for its step, in order.
+    *shown, result_block, status = text[len(head) :].replace(f"{accepted[0]}\n\n", "", 1).split("\n\n")
+    assert shown and all(b.startswith("Feedback:\n    ") for b in shown), text
+    feedback_msgs = [yaml.safe_load(b.removeprefix("Feedback:\n").lstrip()) for b in shown]
+    steps = [f["steps"] for f in feedback_msgs]
+    assert steps == sorted(set(steps)) and set(steps) <= set(range(1, STEPS + 1)), text
+    for s, f in zip(steps, feedback_msgs, strict=True):
+        assert f == {
+            "steps": s,
+            "decisions": s // 2,
+            "distance_travelled": 0.25 * s,
+            "waypoint": {"x": float(s), "y": 7.0, "z": 0.0},
+        }, text
+    assert result_block.startswith("Result:\n    "), text
+    assert yaml.safe_load(result_block.removeprefix("Result:\n").lstrip()) == {
+        "success": True,
+        "spl": 1.0,
+        "soft_spl": 0.75,
+        "sna": 0.5,
+        "distance_to_goal": 0.0,
+        "actions": STEPS,
+        "collisions": STEPS // 4,
+        "episode_id": "test_unheard/0007",
+        "reason": "success",
+    }, text
+    assert status == "Goal finished with status: SUCCEEDED\n", text
 
     text = ok(aborted)
-    assert "Feedback:" not in text and block(text, "Result", "\n\nGoal finished") == {"sequence": fibonacci(13)}
+    assert "Feedback:" not in text, text
+    assert block(text, "Result", "\n\nGoal finished") == {
+        "success": False,
+        "spl": 0.0,
+        "soft_spl": 0.25,
+        "sna": 0.0,
+        "distance_to_goal": 2.5,
+        "actions": STEPS,
+        "collisions": STEPS // 4,
+        "episode_id": f"{ABORT_SPLIT}/0000",
+        "reason": "max_steps",
+    }, text
     assert text.endswith("\nGoal finished with status: ABORTED\n")
-    assert ok(rejected).endswith("\n     order: -1\n\nGoal was rejected.\n")
+    assert ok(rejected).endswith(f"\n     {goal_yaml(REJECT_SPLIT, index=3)}\nGoal was rejected.\n")
     assert no_server.returncode == 1 and no_server.stdout == "Waiting for an action server to become available...\n"
-    assert no_server.stderr == "Timed out after 1 s waiting for an action server for '/avgen_test/no_server'\n"
-    assert peer.wait_for(lambda: peer.ended(6) == "succeeded" and peer.ended(ABORT_ORDER) == "aborted", 10)
+    assert no_server.stderr == "Timed out after 1 s waiting for an action server for '/test_no_server'\n"
+    assert peer.wait_for(
+        lambda: peer.ended("test_unheard/0007") == "succeeded" and peer.ended(f"{ABORT_SPLIT}/0000") == "aborted", 10
+    ), peer.finished
+    assert peer.ended(f"{REJECT_SPLIT}/0003") is None  # never executed
 
 
 def test_sigint_cancels_the_running_goal(peer: Peer):
-    goal = Streaming("action", "send_goal", "-f", ACTION, TYPE, f"{{order: {LONG_ORDER}}}")
+    goal = Streaming("action", "send_goal", "-f", ACTION, TYPE, f"{{split: {LONG_SPLIT}}}")
     lines = goal.wait_for(lambda ls: ls.count("Feedback:") >= 2, 45)
     assert lines.count("Feedback:") >= 2, lines
     goal.proc.send_signal(signal.SIGINT)  # Ctrl-C
@@ -286,4 +381,4 @@ def test_sigint_cancels_the_running_goal(peer: Peer):
     assert text.endswith("\nCanceling goal...\nGoal canceled.\n"), text
     assert "Result:" not in text
     assert peer.cancel_requested.is_set()
-    assert peer.wait_for(lambda: peer.ended(LONG_ORDER) == "canceled", 10), peer.finished
+    assert peer.wait_for(lambda: peer.ended(f"{LONG_SPLIT}/0000") == "canceled", 10), peer.finished

@@ -4,7 +4,8 @@ A tiny rclpy LifecycleNode of this test process (its own Context, executor on a 
 thread) is driven through configure / activate / deactivate / cleanup by `ros2 lifecycle set`,
 and refuses a configure on request; a plain node beside it must not count as a lifecycle node.
 The commands run as separate processes, as a user runs them; independent ones run concurrently.
-Every wait is on a condition with a timeout (the commands' own discovery waits included).
+Every wait is on a condition with a timeout (the commands' own discovery waits included; a
+listing, whose spin time is a fixed wait, spins briefly and runs again until it shows the node).
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ from __future__ import annotations
 import subprocess
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 import rclpy
@@ -27,7 +30,7 @@ ROS2 = str(ROOT / "tools" / "bin" / "ros2")
 PEER = "avgen_lc_peer"
 PLAIN = "avgen_plain_peer"
 SPIN = "15"  # --spin-time for lookups: the most a command waits for its node (returns when found)
-LIST_SPIN = "5"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's)
+LIST_SPIN = "1"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's): run again until complete
 
 UNCONFIGURED_TRANSITIONS = (
     "- configure [1]\n\tStart: unconfigured\n\tGoal: configuring\n"
@@ -103,18 +106,42 @@ def ros2(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
     return subprocess.run([ROS2, *args], capture_output=True, text=True, timeout=timeout)
 
 
-def ros2_all(commands: list[list[str]], timeout: float = 60) -> list[subprocess.CompletedProcess]:
-    """Run the commands concurrently; their results in order."""
-    procs = [subprocess.Popen([ROS2, *c], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in commands]
+Command = list[str] | tuple[list[str], Callable[[str], bool]]
+
+
+def _run(args: list[str], deadline: float) -> subprocess.CompletedProcess:
+    proc = subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    return subprocess.CompletedProcess([ROS2, *args], proc.returncode, out, err)
+
+
+def ros2_all(commands: list[Command], timeout: float = 60) -> list[subprocess.CompletedProcess]:
+    """Run the commands concurrently; their results in order.
+
+    A command given as ``(args, shows)`` is a whole-graph listing, whose ``--spin-time`` is a fixed
+    wait: instead of a spin time long enough for the slowest discovery, it spins LIST_SPIN and runs
+    again, while it succeeds without ``shows(stdout)`` (what the test waits for has not been
+    discovered yet), until ``timeout``; its last run is the result.
+    """
     deadline = time.monotonic() + timeout
-    results = []
-    for cmd, proc in zip(commands, procs, strict=True):
-        try:
-            out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, err = proc.communicate()
-        results.append(subprocess.CompletedProcess([ROS2, *cmd], proc.returncode, out, err))
+    results: list[Any] = [None] * len(commands)
+
+    def run(i: int, command: Command) -> None:
+        args, shows = command if isinstance(command, tuple) else (command, None)
+        while True:
+            results[i] = result = _run(args, deadline)
+            if shows is None or result.returncode != 0 or shows(result.stdout) or time.monotonic() >= deadline:
+                return
+
+    threads = [threading.Thread(target=run, args=(i, c), daemon=True) for i, c in enumerate(commands)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
     return results
 
 
@@ -142,8 +169,8 @@ def test_find_transition_by_label_or_id():
 def test_nodes_get_and_list_in_the_unconfigured_state(peer: Peer):
     nodes, count, get, listing, every, not_lifecycle, unknown, unavailable = ros2_all(
         [
-            ["lifecycle", "nodes", "--spin-time", LIST_SPIN],
-            ["lifecycle", "nodes", "-c", "--spin-time", LIST_SPIN],
+            (["lifecycle", "nodes", "--spin-time", LIST_SPIN], lambda out: f"/{PEER}" in out.splitlines()),
+            (["lifecycle", "nodes", "-c", "--spin-time", LIST_SPIN], lambda out: out.strip() not in ("", "0")),
             ["lifecycle", "get", "--spin-time", SPIN, f"/{PEER}"],
             ["lifecycle", "list", "--spin-time", SPIN, PEER],  # relative name: made absolute
             ["lifecycle", "list", "--spin-time", SPIN, f"/{PEER}", "--all"],
@@ -173,7 +200,10 @@ def test_set_drives_the_node_through_its_lifecycle_and_a_refused_transition_fail
     assert ok(ros2("lifecycle", "set", "--spin-time", SPIN, node, "configure")) == "Transitioning successful\n"
     assert ok(ros2("lifecycle", "set", "--spin-time", SPIN, node, "3")) == "Transitioning successful\n"  # by id
     every, listing = ros2_all(
-        [["lifecycle", "get", "--spin-time", LIST_SPIN], ["lifecycle", "list", "--spin-time", SPIN, node]]
+        [
+            (["lifecycle", "get", "--spin-time", LIST_SPIN], lambda out: f"{node}: active [3]" in out.splitlines()),
+            ["lifecycle", "list", "--spin-time", SPIN, node],
+        ]
     )
     assert f"{node}: active [3]" in ok(every).splitlines()  # without a node: every lifecycle node, named
     assert ok(listing) == ACTIVE_TRANSITIONS
