@@ -47,16 +47,18 @@ def sim(tmp_path):
 
 
 def reset(probe: Probe, client, **fields) -> ResetEpisode.Response:
-    """Call ResetEpisode; sent again after 5 s without an answer, up to 30 s. A request sent just
+    """Call ResetEpisode; sent again after 15 s without an answer, up to 60 s. A request sent just
     after discovery can be lost while the client's response reader is still being matched (a
-    clean-clone CI run lost the first request of a test this way); resets are safe to repeat."""
+    clean-clone CI run lost the first request of a test this way). A repeated reset aborts the
+    episode the first one started, so the wait is long enough for a slow first reset (the scene
+    library is built then) on a loaded 2-core machine."""
     request = ResetEpisode.Request(**fields)
-    for _ in range(6):
+    for _ in range(4):
         future = client.call_async(request)
-        if probe.spin_until(future.done, 5.0):
+        if probe.spin_until(future.done, 15.0):
             return future.result()
         client.remove_pending_request(future)
-    raise AssertionError(f"no answer to ResetEpisode {fields} within 30 s")
+    raise AssertionError(f"no answer to ResetEpisode {fields} within 60 s")
 
 
 def stamps(msgs) -> set[float]:
@@ -155,11 +157,14 @@ def test_run_time_parameters_change_the_running_node(sim) -> None:
     assert probe.spin_until(params.services_are_ready, 30.0)
     # bad values and start-up-only parameters are refused with the reason; nothing changes
     (bad,) = set_parameters(probe, params, republish_after=-1.0)
-    assert not bad.successful and bad.reason == "republish_after: must be positive, got -1.0"
+    assert not bad.successful and "republish_after out of range" in bad.reason, bad.reason  # its descriptor's range
     (zero,) = set_parameters(probe, params, sim__max_steps=0)
     assert not zero.successful and "max_steps must be at least 1, got 0" in zero.reason
     (fixed,) = set_parameters(probe, params, camera_frame="elsewhere")
-    assert not fixed.successful and "camera_frame is read at start-up only: restart sim_node" in fixed.reason
+    assert (
+        not fixed.successful
+        and "camera_frame is read at start-up only (when sim_node is configured): restart sim_node" in fixed.reason
+    )
     assert node.alive(), node.log()
     r = reset(probe, client, mode=ResetEpisode.Request.MODE_BENCHMARK, split="test_unheard", index=2)
     assert r.success and r.max_steps == 500, r.message

@@ -3,7 +3,9 @@ driven by ``ros2 run avgen_bringup stack``.
 
 - equivalence: the graph takes exactly the actions the in-process evaluator takes, for the same
   checkpoint, episode and seed, and reports the same metrics;
-- a node killed mid-episode is restarted and the episode still ends, nothing hangs.
+- a node killed mid-episode is restarted, brought back to active by the lifecycle manager, and
+  the episode still ends normally; a node that stops answering (SIGSTOP: no heartbeats) is killed
+  and restarted the same way; nothing hangs.
 """
 
 from __future__ import annotations
@@ -122,8 +124,10 @@ def node_pids(executable: str) -> list[int]:
     return pids
 
 
-@pytest.mark.parametrize("victim", ["policy_node", "occupancy_node"])
-def test_killed_node_is_restarted_and_the_episode_ends(av_wan_checkpoint: Path, tmp_path: Path, victim: str) -> None:
+@pytest.mark.parametrize(("victim", "sig"), [("policy_node", signal.SIGKILL), ("occupancy_node", signal.SIGSTOP)])
+def test_killed_or_stuck_node_is_restarted_reactivated_and_the_episode_ends(
+    av_wan_checkpoint: Path, tmp_path: Path, victim: str, sig: int
+) -> None:
     out = tmp_path / "stack"
 
     def kill_mid_episode(proc: subprocess.Popen) -> None:
@@ -136,16 +140,18 @@ def test_killed_node_is_restarted_and_the_episode_ends(av_wan_checkpoint: Path, 
         pids = node_pids(victim)
         assert pids, f"no {victim} process found"
         for pid in pids:
-            os.kill(pid, signal.SIGKILL)
+            os.kill(pid, sig)
 
-    result, report = run_stack(av_wan_checkpoint, out, while_running=kill_mid_episode)
+    result, report = run_stack(av_wan_checkpoint, out, "--bond-timeout", "5", while_running=kill_mid_episode)
     (row,) = report["rows"]
-    assert any(
-        e.startswith(f"{victim}: killed by signal SIGKILL") and "restarting in" in e for e in report["restarts"]
-    ), report
-    assert any(e.startswith(f"{victim}: restarted") for e in report["restarts"]), report
-    assert row["reason"] in ("success", "wrong_stop", "max_steps") or row["reason"].startswith("timeout"), row
-    assert row["reason"] != "" and result.returncode == 0
+    events = report["restarts"]
+    if sig == signal.SIGSTOP:  # the bond: no heartbeat, so the manager kills it
+        assert f"{victim}: no heartbeat for 5 s; killed" in events, events
+    assert any(e.startswith(f"{victim}: killed by signal SIGKILL") and "restarting in" in e for e in events), events
+    assert any(e.startswith(f"{victim}: restarted") for e in events), events
+    assert f"{victim}: re-activated" in events, events
+    assert row["reason"] in ("success", "wrong_stop", "max_steps"), row  # completed, not timed out
+    assert result.returncode == 0
 
 
 def test_bad_checkpoint_fails_before_starting_nodes(tmp_path: Path) -> None:

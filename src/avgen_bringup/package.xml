@@ -11,6 +11,10 @@
   <exec_depend>avgen_common</exec_depend>
   <exec_depend>avgen_msgs</exec_depend>
   <exec_depend>avgen_ros</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>avgen_sim</exec_depend>
   <exec_depend>avgen_perception</exec_depend>
   <exec_depend>avgen_planner</exec_depend>

@@ -28,6 +28,8 @@ setup(
             "benchmark = avgen_bringup.benchmark:main",
             "kernels = avgen_bringup.kernels:main",
             "replay = avgen_bringup.replay:main",
+            "navigator_node = avgen_bringup.navigator_node:main",
+            "monitor = avgen_bringup.monitor:main",
         ],
     },
 )

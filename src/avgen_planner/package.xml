@@ -11,6 +11,7 @@
   <exec_depend>avgen_msgs</exec_depend>
   <exec_depend>avgen_ros</exec_depend>
   <exec_depend>avgen_perception</exec_depend>
+  <exec_depend>avgen_sim</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>

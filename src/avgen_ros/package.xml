@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>avgen_msgs</exec_depend>
   <exec_depend>avgen_common</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

@@ -29,8 +29,8 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import Image
 
 from avgen_bringup.episodes import EpisodeClient
-from avgen_bringup.stack import expected_topics, node_specs, parse_overrides
-from avgen_bringup.supervisor import Supervisor
+from avgen_bringup.lifecycle_manager import LifecycleError
+from avgen_bringup.stack import managed_graph, node_specs, parse_overrides
 from avgen_bringup.timing import STAGES, stage_latencies, steps_per_second
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, Waypoint
 from avgen_msgs.srv import ResetEpisode
@@ -172,21 +172,22 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
     _, config = load(args.checkpoint)
     waypoints = config.agent != "av_nav"
     config_dir = Path(get_package_share_directory("avgen_bringup")) / "config"
-    supervisor = Supervisor(node_specs(args.checkpoint, config_dir, waypoints, overrides), out / "logs")
-    client = None
+    client = EpisodeClient("avgen_benchmark")
+    graph = managed_graph(node_specs(args.checkpoint, config_dir, waypoints, overrides), out / "logs", client, 10.0)
     try:
-        supervisor.start()
-        client = EpisodeClient("avgen_benchmark")
         observer = Observer(client)
-        missing = client.wait_for_graph(expected_topics(waypoints), 90.0, supervisor.poll)
-        if missing:
-            raise AvgenError(f"the graph did not come up: missing {', '.join(missing)} (see {out / 'logs'})")
-        if not warm_up(client, observer, 30.0, supervisor.poll):
+        try:
+            graph.start(90.0)
+        except LifecycleError as exc:
+            raise AvgenError(f"the graph did not come up: {exc} (see {out / 'logs'})") from None
+        if not client.spin_until(client.reset_client.service_is_ready, 30.0, graph.poll):
+            raise AvgenError(f"no /avgen/reset_episode service within 30 s (see {out / 'logs'})")
+        if not warm_up(client, observer, 30.0, graph.poll):
             print("warm-up: the loop did not answer a first step within 30 s; timing anyway", file=sys.stderr)
         observer.recording = True
         steps, wall, rows = 0, 0.0, []
         for i in range(args.episodes):
-            r = client.run_episode(args.split, args.start + i, 300.0, supervisor.poll)
+            r = client.run_episode(args.split, args.start + i, 300.0, graph.poll)
             steps += r.num_actions
             wall += r.wall_s
             rows.append(
@@ -195,9 +196,8 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
             print(f"episode {r.episode_id}: {r.num_actions} steps in {r.wall_s:.2f} s ({r.reason})", file=sys.stderr)
         observer.recording = False
     finally:
-        if client is not None:
-            client.close()
-        supervisor.stop()
+        graph.stop()
+        client.close()
     # An observation is complete when its last message arrived.
     obs = {}
     for topic in ("/avgen/audio", "/camera/depth/image_raw", "/odom"):
@@ -211,7 +211,7 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
         "benchmark": "closed_loop_dds",
         "agent": config.agent,
         "checkpoint": str(args.checkpoint),
-        "nodes": list(supervisor.procs),
+        "nodes": list(graph.supervisor.procs),
         "episodes": rows,
         "steps": steps,
         "loop_steps_per_second": round(steps_per_second(obs), 2),
@@ -220,7 +220,7 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
         "p50_latency_ms": stages["observation_to_action"].get("p50_ms"),
         "stages": stages,
         "stage_definitions": {k: {"from": list(v[0]), "to": v[1]} for k, v in STAGES.items() if k in stages},
-        "restarts": supervisor.events,
+        "restarts": graph.events,
         "kernels": kernel_mode,
         "machine": machine.describe(),
     }

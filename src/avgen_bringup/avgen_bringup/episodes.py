@@ -12,10 +12,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import rclpy
+from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Path
+from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
+from avgen_msgs.action import FindSound
 from avgen_msgs.msg import EpisodeStatus
 from avgen_msgs.srv import ResetEpisode
 from avgen_ros import qos
@@ -50,6 +53,7 @@ class EpisodeClient:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.reset_client = self.node.create_client(ResetEpisode, "/avgen/reset_episode")
+        self.find_sound_client = ActionClient(self.node, FindSound, "/avgen/find_sound")
         self.status: EpisodeStatus | None = None
         self.path: Path | None = None
         self.node.create_subscription(EpisodeStatus, "/avgen/episode", self._on_status, qos.COMMAND)
@@ -147,7 +151,52 @@ class EpisodeClient:
             "".join(str(int(a)) for a in s.actions),
         )
 
+    def find_sound(self, split: str, index: int, timeout: float, tick=None) -> EpisodeResult:
+        """One benchmark episode as a FindSound goal of the navigator (the way a user commands the
+        stack); the action sequence comes from the episode's last status."""
+        start = time.monotonic()
+
+        def failed(why: str) -> EpisodeResult:
+            return EpisodeResult(
+                f"{split}/{index:04d}", 0.0, 0.0, 0.0, 0.0, float("nan"), 0, 0, why, time.monotonic() - start
+            )
+
+        if not self.spin_until(lambda: self.find_sound_client.server_is_ready(), 30.0, tick):
+            return failed("no /avgen/find_sound action server (is navigator_node active?)")
+        goal = FindSound.Goal(mode=FindSound.Goal.MODE_BENCHMARK, split=split, index=index, timeout=timeout)
+        sent = self.find_sound_client.send_goal_async(goal)
+        if not self.spin_until(sent.done, 30.0, tick) or not sent.result().accepted:
+            return failed("the FindSound goal was not accepted")
+        result = sent.result().get_result_async()
+        if not self.spin_until(result.done, timeout + 30.0, tick):
+            sent.result().cancel_goal_async()
+            return failed(f"no FindSound result within {timeout + 30.0:.0f} s")
+        r = result.result().result
+        if result.result().status not in (
+            GoalStatus.STATUS_SUCCEEDED,
+            GoalStatus.STATUS_ABORTED,
+            GoalStatus.STATUS_CANCELED,
+        ):
+            return failed(f"FindSound ended with status {result.result().status}")
+        s = self.status if self.status is not None and self.status.episode_id == r.episode_id else None
+        path = [(p.pose.position.x, p.pose.position.y) for p in self.path.poses] if self.path is not None else []
+        return EpisodeResult(
+            r.episode_id or f"{split}/{index:04d}",
+            float(r.success),
+            float(r.spl),
+            float(r.sna),
+            float(r.soft_spl),
+            float(r.distance_to_goal),
+            int(r.actions),
+            int(r.collisions),
+            r.reason,
+            time.monotonic() - start,
+            path,
+            "".join(str(int(a)) for a in s.actions) if s is not None else "",
+        )
+
     def close(self) -> None:
+        self.find_sound_client.destroy()
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()

@@ -89,6 +89,17 @@ class Supervisor:
         p = self.procs[name].popen
         return p.pid if p is not None and p.poll() is None else None
 
+    def kill(self, name: str) -> bool:
+        """SIGKILL a node's process group (a stuck node); :meth:`poll` then restarts it. Returns
+        whether it was running."""
+        p = self.procs[name].popen
+        if p is None or p.poll() is not None:
+            return False
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+        return True
+
     def poll(self) -> list[str]:
         """Restart nodes that died (after a backoff that doubles per restart). Returns events."""
         now = time.monotonic()

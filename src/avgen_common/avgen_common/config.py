@@ -148,6 +148,42 @@ def flat_fields(cls: type) -> dict[str, tuple[Any, Any]]:
     return out
 
 
+def field_docs(cls: type) -> dict[str, str]:
+    """``{"a.b": text}``: what each field of a config dataclass means, from the comment on its line
+    or the comment lines right above it in the source (the dataclasses document their fields that
+    way), nested dataclasses flattened as :func:`flat_fields` does. The ROS parameter descriptions
+    come from here, so ``--help`` and ``ros2 param describe`` say what the source says."""
+    import inspect
+
+    try:
+        lines = inspect.getsource(cls).splitlines()
+    except (OSError, TypeError):
+        lines = []
+    docs: dict[str, str] = {}
+    above: list[str] = []
+    for line in lines[1:]:
+        text = line.strip()
+        if text.startswith("#"):
+            above.append(text.lstrip("#").strip())
+            continue
+        name, colon, rest = text.partition(":")
+        if colon and name.isidentifier() and not text.startswith(("def ", "class ", "@")):
+            _, hash_, comment = rest.partition("  #")
+            parts = [*above, comment.strip()] if hash_ else above
+            if parts:
+                docs[name] = " ".join(p for p in parts if p)
+        above = []
+    hints = typing.get_type_hints(cls)
+    out: dict[str, str] = {}
+    for f in dataclasses.fields(cls):
+        if dataclasses.is_dataclass(hints[f.name]):
+            for k, v in field_docs(hints[f.name]).items():
+                out[f"{f.name}.{k}"] = v
+        elif f.name in docs:
+            out[f.name] = docs[f.name]
+    return out
+
+
 def replace_fields(obj: T, changes: dict[str, Any], prefix: str = "") -> T:
     """A copy of config dataclass ``obj`` with the flat ``changes`` (``{"a.b": value}``, the names
     of :func:`flat_fields`) applied, checked as :func:`from_dict` checks a config file: a wrong

@@ -26,7 +26,7 @@ from avgen_sim.features import intensity as audio_intensity
 class AcousticMapConfig:
     resolution: float = 1.0  # m per cell = navigation-grid step
     size: int = 101  # cells per side (odd, so the odom origin is a cell centre)
-    crop: int = 20
+    crop: int = 20  # cells per side of the egocentric crop the network sees
 
 
 class AcousticMap:

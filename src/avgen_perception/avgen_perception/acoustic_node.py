@@ -17,32 +17,43 @@ from __future__ import annotations
 import sys
 
 from nav_msgs.msg import Odometry
-from rclpy.node import Node
 
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, EpisodeStatus
 from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
 from avgen_perception.sync import MapFeed
 from avgen_ros import convert, qos
-from avgen_ros.node import RateLimitedWarnings, cli_help, run
-from avgen_ros.params import declare_config
+from avgen_ros.lifecycle import LifecycleNode, descriptor
+from avgen_ros.node import cli_help, run
+from avgen_ros.params import declare_config, declare_frame_and_sync, read_config, read_frame_and_sync
 
 
-class AcousticNode(Node):
-    def __init__(self) -> None:
-        super().__init__("acoustic_node")
-        self.warn = RateLimitedWarnings(self)
-        self.config = declare_config(self, AcousticMapConfig, "acoustic")
-        self.sample_rate = self.declare_parameter("sample_rate", 16000).value
-        self.frame_id = self.declare_parameter("frame_id", "odom").value
-        tolerance = self.declare_parameter("sync.tolerance", 0.02).value
-        max_jump = self.declare_parameter("sync.max_jump", 2.0).value
+class AcousticNode(LifecycleNode):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("acoustic_node", **kwargs)
+        declare_config(self, AcousticMapConfig, "acoustic", read=False)
+        self.declare_parameter(
+            "sample_rate", 16000, descriptor("Hz the audio must have; audio at another rate is dropped")
+        )
+        declare_frame_and_sync(self)
+
+    def configure(self) -> None:
+        self.config = read_config(self, AcousticMapConfig, "acoustic")
+        self.sample_rate = int(self.get_parameter("sample_rate").value)
+        if self.sample_rate < 1:
+            raise ValueError(f"sample_rate must be positive, got {self.sample_rate}")
+        self.frame_id, tolerance, max_jump = read_frame_and_sync(self)
         self.map = AcousticMap(self.config)
         self.feed = MapFeed(self.map, self.publish, tolerance=tolerance, max_jump=max_jump)
         self.episode_id = None
-        self.pub = self.create_publisher(AcousticGrid, "/avgen/acoustic_map", qos.MAP)
-        self.create_subscription(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
-        self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
-        self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+        self.pub = self.publisher(AcousticGrid, "/avgen/acoustic_map", qos.MAP)
+
+    def activate(self) -> None:
+        self.subscribe(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
+        self.subscribe(Odometry, "/odom", self.on_odom, qos.SENSOR)
+        self.subscribe(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+
+    def cleanup(self) -> None:
+        self.map = self.feed = None
 
     def on_episode(self, msg: EpisodeStatus) -> None:
         if msg.episode_id != self.episode_id:
@@ -71,7 +82,7 @@ class AcousticNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__):
+    if cli_help(argv, __doc__, AcousticNode):
         return 0
     return run(AcousticNode, argv)
 

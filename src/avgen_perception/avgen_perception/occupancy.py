@@ -83,7 +83,7 @@ class OccupancyConfig:
     obstacle_band: tuple[float, float] = (0.2, 1.5)  # heights [m] that stop the agent (as the nav graph)
     max_depth: float = 3.1  # [m] optical depth beyond which points are dropped (the local map's reach)
     pixel_stride: int = 1  # use every n-th pixel row and column (1 = all; the update is cheap enough)
-    fusion: Literal["average", "max"] = "average"
+    fusion: Literal["average", "max"] = "average"  # how a new local map merges into the global map
     obstacle_threshold: float = 0.5  # occupied-and-explored at or above this is an obstacle
 
     def __post_init__(self) -> None:

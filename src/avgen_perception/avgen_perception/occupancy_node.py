@@ -9,8 +9,11 @@ Subscribes /camera/depth/image_raw (sensor_msgs/Image, 32FC1 metres or 16UC1 mm,
 probability in percent, -1 unknown, as Nav2's costmaps) stamped like the depth image it
 includes. Depth of the wrong size or encoding is dropped with a rate-limited warning; NaN / Inf
 pixels are ignored (REP-118); an odometry jump starts a new map; a step received again (same
-stamp) is not integrated twice, the map of that stamp is published again (sync.MapFeed). Parameters: ``map.*``
-(OccupancyConfig), ``camera.*`` (DepthCamera), ``sync.*``, ``frame_id``.
+stamp) is not integrated twice, the map of that stamp is published again (sync.MapFeed).
+
+A lifecycle node: ``configure`` reads the parameters (``--help`` lists them: ``map.*``
+OccupancyConfig, ``camera.*`` DepthCamera, ``sync.*``, ``frame_id``) and builds an empty map;
+``activate`` subscribes.
 """
 
 from __future__ import annotations
@@ -18,34 +21,44 @@ from __future__ import annotations
 import sys
 
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from avgen_msgs.msg import EpisodeStatus
 from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
 from avgen_perception.sync import MapFeed
 from avgen_ros import convert, qos
-from avgen_ros.node import RateLimitedWarnings, cli_help, run
-from avgen_ros.params import declare_config
+from avgen_ros.lifecycle import LifecycleNode
+from avgen_ros.node import cli_help, run
+from avgen_ros.params import declare_config, declare_frame_and_sync, read_config, read_frame_and_sync
+from avgen_sim import kernels
 from avgen_sim.depth import DepthCamera
 
 
-class OccupancyNode(Node):
-    def __init__(self) -> None:
-        super().__init__("occupancy_node")
-        self.warn = RateLimitedWarnings(self)
-        self.map_config = declare_config(self, OccupancyConfig, "map")
-        self.camera = declare_config(self, DepthCamera, "camera")
-        self.frame_id = self.declare_parameter("frame_id", "odom").value
-        tolerance = self.declare_parameter("sync.tolerance", 0.02).value
-        max_jump = self.declare_parameter("sync.max_jump", 2.0).value
+class OccupancyNode(LifecycleNode):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("occupancy_node", **kwargs)
+        declare_config(self, OccupancyConfig, "map", read=False)
+        declare_config(self, DepthCamera, "camera", read=False)
+        declare_frame_and_sync(self)
+
+    def configure(self) -> None:
+        self.map_config = read_config(self, OccupancyConfig, "map")
+        self.camera = read_config(self, DepthCamera, "camera")
+        self.frame_id, tolerance, max_jump = read_frame_and_sync(self)
         self.map = OccupancyMap(self.map_config, self.camera)
+        kernels.warm_up()  # compiled (or loaded from the cache) now, not in the first callback
+        convert.warm_up_cdr()
         self.feed = MapFeed(self.map, self.publish, tolerance=tolerance, max_jump=max_jump)
         self.episode_id = None
-        self.pub = self.create_publisher(OccupancyGrid, "/avgen/occupancy", qos.MAP)
-        self.create_subscription(Image, "/camera/depth/image_raw", self.on_depth, qos.SENSOR)
-        self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
-        self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+        self.pub = self.publisher(OccupancyGrid, "/avgen/occupancy", qos.MAP)
+
+    def activate(self) -> None:
+        self.subscribe(Image, "/camera/depth/image_raw", self.on_depth, qos.SENSOR)
+        self.subscribe(Odometry, "/odom", self.on_odom, qos.SENSOR)
+        self.subscribe(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+
+    def cleanup(self) -> None:
+        self.map = self.feed = None
 
     def on_episode(self, msg: EpisodeStatus) -> None:
         if msg.episode_id != self.episode_id:
@@ -77,7 +90,7 @@ class OccupancyNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__):
+    if cli_help(argv, __doc__, OccupancyNode):
         return 0
     return run(OccupancyNode, argv)
 

@@ -6,7 +6,9 @@ within ``tolerance`` is used. An observation whose pose has not arrived yet wait
 ``max_pending`` of them; the oldest is dropped first). A jump of more than ``max_jump`` metres
 between consecutive odometry poses (a new episode, a relocalisation) is reported, so nodes can
 start a new map instead of smearing the old one. :class:`MapFeed` is the whole path from the
-subscriptions to the published map of the perception nodes (pairing, duplicates, new maps).
+subscriptions to the published map of the perception nodes (pairing, duplicates, new maps);
+:class:`EpisodeGate` tells which episode a stamp belongs to; :class:`DecisionSync` is when the
+policy node decides, and on what.
 """
 
 from __future__ import annotations
@@ -254,3 +256,175 @@ class EpisodeGate:
     def before_start(self, t: float) -> bool:
         """Whether stamp ``t`` precedes the current episode (data of an earlier one)."""
         return self.start is not None and t < self.start - self.EPS
+
+
+WAYPOINT_INPUTS = ("audio", "odom", "occupancy", "acoustic")  # what an AV-WaN / AV-GeN decision reads
+ACTION_INPUTS = ("audio", "depth")  # what an AV-NAV decision reads
+
+
+@dataclass
+class Decision:
+    """A decision whose inputs are all in: ``inputs[name]`` of stamp ``stamp``; for a waypoint
+    decision also the request it answers."""
+
+    stamp: float
+    inputs: dict[str, Any]
+    request_id: int | None = None
+    request: Any = None
+
+
+@dataclass
+class Repeat:
+    """An answer given before, to publish again (its message was lost, not the decision)."""
+
+    answer: Any
+
+
+class DecisionSync:
+    """When the policy decides, and on what (ROS-free; policy_node's sync logic).
+
+    The inputs of one decision are the messages of one stamp: it is made only once every input of
+    that stamp has arrived and its episode is known (:class:`EpisodeGate`), so the policy never
+    decides on stale or mixed data, and its GRU state is reset before the first decision of a new
+    episode. Waypoint agents decide when the planner asks (one pending request); a repeated
+    request (the planner's retry) gets the cached answer again. AV-NAV decides on every step;
+    a step published again (the sim's republish) gets its action again. Inputs older than
+    ``keep_s`` before the newest of their stream are forgotten; a new episode forgets only what is
+    stamped before its start (what of it arrived early is kept)."""
+
+    def __init__(self, waypoints: bool, keep_s: float = 5.0) -> None:
+        self.waypoints = waypoints
+        self.keep_s = keep_s
+        self.streams: dict[str, dict[float, Any]] = {n: {} for n in (WAYPOINT_INPUTS if waypoints else ACTION_INPUTS)}
+        self.gate = EpisodeGate()
+        self.pending: tuple[int, float, Any] | None = None  # (request id, stamp, request)
+        self.answers: dict[tuple[int, float], Any] = {}  # (request id, stamp) -> answer
+        self.actions: dict[float, Any] = {}  # stamp -> answer (AV-NAV: the latest step only)
+        self.first_decision: float | None = None  # stamp of the first decision since the last reset
+
+    def add(self, name: str, t: float, value: Any) -> list[Decision | Repeat]:
+        """An input of stamp ``t`` arrived."""
+        stream = self.streams[name]
+        again = t in stream
+        stream[t] = value
+        for old in [k for k in stream if k < t - self.keep_s]:
+            del stream[old]
+        if self.waypoints:
+            return self._waypoint()
+        if t in self.actions:
+            return [Repeat(self.actions[t])] if again else []
+        return self._action(t)
+
+    def drop(self, name: str, t: float) -> None:
+        """Forget an input the node found unusable (a later copy of that stamp may replace it)."""
+        self.streams[name].pop(t, None)
+
+    def episode(self, episode_id: str, t: float, step: int) -> tuple[bool, list[Decision | Repeat]]:
+        """An /avgen/episode status: (whether the policy's memory must be reset, what is now ready).
+
+        A new episode resets the memory unless every decision since the last reset was already on
+        a stamp of this episode: before the first status arrives every stamp counts as known, so
+        a node that joined late may have decided on the new episode's first steps already."""
+        start = self.gate.status(episode_id, t, step)
+        reset = False
+        if start is not None:
+            reset = self.first_decision is None or self.gate.before_start(self.first_decision)
+            if reset:
+                self.first_decision = None
+            gone = self.gate.before_start
+            if self.pending is not None and gone(self.pending[1]):
+                self.pending = None
+            self.answers = {k: v for k, v in self.answers.items() if not gone(k[1])}
+            self.actions = {k: v for k, v in self.actions.items() if not gone(k)}
+            for stream in self.streams.values():
+                for stamp in [k for k in stream if gone(k)]:
+                    del stream[stamp]
+        return reset, self._waypoint() if self.waypoints else self._action(t)
+
+    def request(self, request_id: int, t: float, request: Any) -> list[Decision | Repeat]:
+        """The planner asks for a waypoint for stamp ``t``."""
+        answered = self.answers.get((request_id, t))
+        if answered is not None:
+            return [Repeat(answered)]
+        self.pending = (request_id, t, request)
+        return self._waypoint()
+
+    def answered(self, decision: Decision, answer: Any) -> None:
+        """The node made ``decision`` and publishes ``answer``: cache it for repeats."""
+        t = decision.stamp
+        if self.first_decision is None:
+            self.first_decision = t
+        if self.waypoints:
+            self.answers[(decision.request_id, t)] = answer
+            for key in [k for k in self.answers if k[1] < t - self.keep_s]:
+                del self.answers[key]
+            self.pending = None
+        else:
+            self.actions = {t: answer}
+
+    def _waypoint(self) -> list[Decision | Repeat]:
+        if self.pending is None:
+            return []
+        request_id, t, request = self.pending
+        if not all(t in s for s in self.streams.values()) or not self.gate.known(t):
+            return []  # not everything of that step has arrived yet
+        return [Decision(t, {n: s[t] for n, s in self.streams.items()}, request_id, request)]
+
+    def _action(self, t: float) -> list[Decision | Repeat]:
+        if t in self.actions or not all(t in s for s in self.streams.values()) or not self.gate.known(t):
+            return []
+        return [Decision(t, {n: s[t] for n, s in self.streams.items()})]
+
+
+class StepSync:
+    """When the planner acts on a step, and with which map and pose (ROS-free; planner_node's
+    sync logic).
+
+    An occupancy grid is paired with the odometry pose of its stamp (:class:`Pairing`); a paired
+    step is acted on only once its episode is known (:class:`EpisodeGate`), else it waits (the
+    newest one) for its status. A new episode forgets the poses and grids stamped before its
+    start, and tells the caller to reset its waypoint unless the last step it acted on already
+    belongs to the new episode (a planner that joined late)."""
+
+    def __init__(self, tolerance: float = 0.02, max_jump: float = 2.0) -> None:
+        self.poses = PoseBuffer(tolerance=tolerance, max_jump=max_jump)
+        self.pairing = Pairing(self.poses)
+        self.gate = EpisodeGate()
+        self.deferred: tuple[float, Any, np.ndarray] | None = None
+
+    def _gated(self, steps: list[tuple[float, Any, np.ndarray]]) -> list[tuple[float, Any, np.ndarray]]:
+        ready = []
+        for step in steps:
+            if self.gate.known(step[0]):
+                ready.append(step)
+            else:
+                self.deferred = step  # the episode of this stamp is not known yet: wait for it
+        return ready
+
+    def odom(self, t: float, pose: np.ndarray) -> tuple[bool, list[tuple[float, Any, np.ndarray]]]:
+        """An odometry pose: (whether it jumped, the steps now ready)."""
+        jumped = self.poses.push(t, pose)
+        return jumped, self._gated(self.pairing.pose_arrived())
+
+    def grid(self, t: float, occupancy: Any) -> list[tuple[float, Any, np.ndarray]]:
+        """An occupancy grid of stamp ``t``: the steps now ready."""
+        return self._gated(self.pairing.add(t, occupancy))
+
+    def episode(
+        self, episode_id: str, t: float, step: int, last_acted: float | None
+    ) -> tuple[bool, list[tuple[float, Any, np.ndarray]]]:
+        """An /avgen/episode status: (whether the caller must reset, the steps now ready);
+        ``last_acted`` is the stamp of the last step the caller acted on."""
+        start = self.gate.status(episode_id, t, step)
+        reset = False
+        if start is not None:
+            gone = self.gate.before_start
+            reset = last_acted is None or gone(last_acted)
+            self.poses.drop_before(start - self.poses.tolerance)
+            self.pairing.drop_before(start - EpisodeGate.EPS)
+            if self.deferred is not None and gone(self.deferred[0]):
+                self.deferred = None
+        ready = []
+        if self.deferred is not None and self.gate.known(self.deferred[0]):
+            ready, self.deferred = [self.deferred], None
+        return reset, ready

@@ -9,10 +9,13 @@ stamped with the observation it answers), /avgen/plan (nav_msgs/Path in odom), /
 (visualization_msgs/MarkerArray: the current waypoint, for RViz / Foxglove) and
 /avgen/decision_request (avgen_msgs/DecisionRequest, with the 9 x 9 navigability mask) when it
 needs a new waypoint; an unanswered request is repeated after ``decision.retry_after`` seconds
-(wall clock). Out-of-range or stale waypoints are dropped with a warning. Parameters:
-``planner.*`` (PlannerConfig), ``decision.*`` (DecisionConfig), ``sync.*``, ``frame_id``.
-``planner.*`` and ``decision.*`` can be changed while it runs (``ros2 param set``; checked as at
-start-up, used from the next step); ``sync.*`` and ``frame_id`` are read at start-up only.
+(wall clock). Out-of-range or stale waypoints are dropped with a warning.
+
+A lifecycle node: ``configure`` reads the parameters (``--help`` lists them: ``planner.*``
+PlannerConfig, ``decision.*`` DecisionConfig, ``sync.*``, ``frame_id``); ``activate`` subscribes
+and starts the retry timer. ``planner.*`` and ``decision.*`` can be changed while it runs
+(``ros2 param set``; checked as when configured, used from the next step); ``sync.*`` and
+``frame_id`` are read when it is configured.
 """
 
 from __future__ import annotations
@@ -20,85 +23,95 @@ from __future__ import annotations
 import sys
 import time
 
-import numpy as np
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
 from avgen_msgs.msg import DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
 from avgen_perception.occupancy import OccupancyMap
-from avgen_perception.sync import EpisodeGate, Pairing, PoseBuffer
+from avgen_perception.sync import StepSync
 from avgen_planner.decision import DecisionConfig, DecisionLoop, Output
 from avgen_planner.planner import PlannerConfig
 from avgen_ros import convert, qos
-from avgen_ros.node import RateLimitedWarnings, cli_help, run
-from avgen_ros.params import declare_config, startup_only, watch_config
+from avgen_ros.lifecycle import LifecycleNode
+from avgen_ros.node import cli_help, run
+from avgen_ros.params import (
+    declare_config,
+    declare_frame_and_sync,
+    read_config,
+    read_frame_and_sync,
+    startup_only,
+    watch_config,
+)
+from avgen_sim import kernels
 
 
-class PlannerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("planner_node")
-        self.warn = RateLimitedWarnings(self)
-        self.loop = DecisionLoop(
-            declare_config(self, PlannerConfig, "planner"), declare_config(self, DecisionConfig, "decision")
-        )
-        self.frame_id = self.declare_parameter("frame_id", "odom").value
-        self.poses = PoseBuffer(
-            tolerance=self.declare_parameter("sync.tolerance", 0.02).value,
-            max_jump=self.declare_parameter("sync.max_jump", 2.0).value,
-        )
-        watch_config(self, "planner", lambda: self.loop.planner_config, self.on_planner_config)
-        watch_config(self, "decision", lambda: self.loop.config, self.on_decision_config)
+class PlannerNode(LifecycleNode):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("planner_node", **kwargs)
+        declare_config(self, PlannerConfig, "planner", read=False)
+        declare_config(self, DecisionConfig, "decision", read=False)
+        declare_frame_and_sync(self)
+        self.loop: DecisionLoop | None = None
+        watch_config(self, "planner", lambda: self._current(PlannerConfig, "planner"), self.on_planner_config)
+        watch_config(self, "decision", lambda: self._current(DecisionConfig, "decision"), self.on_decision_config)
         startup_only(self, ["frame_id", "sync.*"])
-        self.pairing = Pairing(self.poses)
-        self.gate = EpisodeGate()
-        self.deferred: tuple[float, OccupancyMap, np.ndarray] | None = None
-        self.action_pub = self.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
-        self.path_pub = self.create_publisher(Path, "/avgen/plan", qos.COMMAND)
-        self.marker_pub = self.create_publisher(MarkerArray, "/avgen/waypoint_marker", qos.COMMAND)
-        self.request_pub = self.create_publisher(DecisionRequest, "/avgen/decision_request", qos.COMMAND)
-        self.create_subscription(OccupancyGrid, "/avgen/occupancy", self.on_map, qos.MAP)
-        self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
-        self.create_subscription(Waypoint, "/avgen/waypoint", self.on_waypoint, qos.COMMAND)
-        self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
-        self.create_timer(0.1, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _current(self, cls, prefix: str):
+        if self.loop is None:
+            return read_config(self, cls, prefix)
+        return self.loop.planner_config if prefix == "planner" else self.loop.config
+
+    def configure(self) -> None:
+        self.loop = DecisionLoop(
+            read_config(self, PlannerConfig, "planner"), read_config(self, DecisionConfig, "decision")
+        )
+        kernels.warm_up()  # compiled (or loaded from the cache) now, not in the first callback
+        self.frame_id, tolerance, max_jump = read_frame_and_sync(self)
+        self.sync = StepSync(tolerance=tolerance, max_jump=max_jump)
+        self.action_pub = self.publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
+        self.path_pub = self.publisher(Path, "/avgen/plan", qos.COMMAND)
+        self.marker_pub = self.publisher(MarkerArray, "/avgen/waypoint_marker", qos.COMMAND)
+        self.request_pub = self.publisher(DecisionRequest, "/avgen/decision_request", qos.COMMAND)
+
+    def activate(self) -> None:
+        self.subscribe(OccupancyGrid, "/avgen/occupancy", self.on_map, qos.MAP)
+        self.subscribe(Odometry, "/odom", self.on_odom, qos.SENSOR)
+        self.subscribe(Waypoint, "/avgen/waypoint", self.on_waypoint, qos.COMMAND)
+        self.subscribe(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+        self.timer(0.1, self.on_timer)
+
+    def cleanup(self) -> None:
+        self.loop = None
 
     def on_planner_config(self, config: PlannerConfig) -> None:
+        if self.loop is None:  # not configured: configure reads the parameters
+            return
         self.loop.configure(planner_config=config)
         self.get_logger().info(f"planner parameters changed: {config}")
 
     def on_decision_config(self, config: DecisionConfig) -> None:
+        if self.loop is None:
+            return
         self.loop.configure(config=config)
         self.get_logger().info(f"decision parameters changed: {config}")
 
     def on_episode(self, msg: EpisodeStatus) -> None:
-        """Messages on different topics arrive in no guaranteed order: a step is acted on only
-        once the status of its stamp is in (see :meth:`step`), and a new episode forgets only what
-        is stamped before its start."""
-        t = convert.seconds(msg.header.stamp)
-        start = self.gate.status(msg.episode_id, t, msg.step)
-        if start is not None:
-            gone = self.gate.before_start
-            if self.loop.last_stamp is None or gone(self.loop.last_stamp):
-                self.loop.reset()
-            self.poses.drop_before(start - self.poses.tolerance)
-            self.pairing.drop_before(start - EpisodeGate.EPS)
-            if self.deferred is not None and gone(self.deferred[0]):
-                self.deferred = None
-        if self.deferred is not None and self.gate.known(self.deferred[0]):
-            ready, self.deferred = self.deferred, None
-            self.step(*ready)
+        reset, ready = self.sync.episode(
+            msg.episode_id, convert.seconds(msg.header.stamp), msg.step, self.loop.last_stamp
+        )
+        if reset:
+            self.loop.reset()
+        self.act(ready)
 
     def on_odom(self, msg: Odometry) -> None:
         stamped = convert.stamped_pose(msg, self.warn)
         if stamped is None:
             return
-        if self.poses.push(*stamped):
+        jumped, ready = self.sync.odom(*stamped)
+        if jumped:
             self.warn("odometry jumped: forgetting the current waypoint")
             self.loop.reset()
-        for t, grid, p in self.pairing.pose_arrived():
-            self.step(t, grid, p)
+        self.act(ready)
 
     def on_map(self, msg: OccupancyGrid) -> None:
         try:
@@ -110,14 +123,11 @@ class PlannerNode(Node):
         except ValueError as exc:
             self.warn(f"occupancy grid dropped: {exc}")
             return
-        for t, grid, p in self.pairing.add(convert.seconds(msg.header.stamp), occupancy):
-            self.step(t, grid, p)
+        self.act(self.sync.grid(convert.seconds(msg.header.stamp), occupancy))
 
-    def step(self, t: float, occupancy: OccupancyMap, pose: np.ndarray) -> None:
-        if not self.gate.known(t):
-            self.deferred = (t, occupancy, pose)  # the episode of t is not known yet: wait for it
-            return
-        self.publish(self.loop.on_step(t, occupancy, pose, time.monotonic()))
+    def act(self, steps: list) -> None:
+        for t, occupancy, pose in steps:
+            self.publish(self.loop.on_step(t, occupancy, pose, time.monotonic()))
 
     def on_waypoint(self, msg: Waypoint) -> None:
         try:
@@ -173,7 +183,7 @@ class PlannerNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__):
+    if cli_help(argv, __doc__, PlannerNode):
         return 0
     return run(PlannerNode, argv)
 

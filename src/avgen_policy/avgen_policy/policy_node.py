@@ -16,9 +16,12 @@ before the first decision of a new episode, and a new episode forgets only what 
 its start (nothing of the new episode that arrived early is lost). Without /avgen/episode (a real
 robot, a bag without it) it decides as soon as the sensor data of the stamp are in.
 
-``checkpoint`` is a file or a shipped model name (``av_nav``, ``av_wan``, ``av_gen``); it is
-loaded with ``torch.load(weights_only=True)``. ``device`` (cpu, cuda, cuda:N or auto) is where the network
-runs.
+The stamp-by-stamp bookkeeping is avgen_perception.sync.DecisionSync (ROS-free, unit-tested).
+
+A lifecycle node: ``configure`` reads the parameters (``--help`` lists them) and loads the
+checkpoint, a file or a shipped model name (``av_nav``, ``av_wan``, ``av_gen``), with
+``torch.load(weights_only=True)``: a missing or bad checkpoint fails the configuration with the
+reason; ``activate`` subscribes.
 """
 
 from __future__ import annotations
@@ -27,102 +30,113 @@ import sys
 
 import torch
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
 from avgen_perception.occupancy import OccupancyMap
-from avgen_perception.sync import EpisodeGate
+from avgen_perception.sync import Decision, DecisionSync, Repeat
 from avgen_policy.runner import PolicyRunner
 from avgen_ros import convert, qos
-from avgen_ros.node import RateLimitedWarnings, cli_help, run
+from avgen_ros.lifecycle import LifecycleNode, descriptor
+from avgen_ros.node import cli_help, run
+from avgen_sim import kernels
 
-KEEP_S = 5.0  # seconds of messages kept per stream
 
+class PolicyNode(LifecycleNode):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("policy_node", **kwargs)
+        self.declare_parameter(
+            "checkpoint", "av_gen", descriptor("checkpoint file or shipped model name (av_nav, av_wan, av_gen)")
+        )
+        self.declare_parameter("seed", 0, descriptor("seed of the action sampling (AV-NAV samples its actions)"))
+        self.declare_parameter("frame_id", "odom", descriptor("frame of the waypoints' target position (REP-105)"))
+        self.declare_parameter(
+            "sample_rate", 16000, descriptor("Hz the audio must have; audio at another rate is dropped")
+        )
+        self.declare_parameter("threads", 1, descriptor("torch CPU threads of the network", low=1, high=256))
+        self.declare_parameter("device", "cpu", descriptor("where the network runs: cpu, cuda, cuda:N or auto"))
+        self.declare_parameter(
+            "keep_s",
+            5.0,
+            descriptor("seconds of each input kept while a decision waits for the rest", low=0.1),
+        )
+        self.runner: PolicyRunner | None = None
 
-class PolicyNode(Node):
-    def __init__(self) -> None:
-        super().__init__("policy_node")
-        self.warn = RateLimitedWarnings(self)
-        checkpoint = self.declare_parameter("checkpoint", "av_gen").value
-        seed = self.declare_parameter("seed", 0).value
-        self.frame_id = self.declare_parameter("frame_id", "odom").value
-        self.sample_rate = int(self.declare_parameter("sample_rate", 16000).value)
-        torch.set_num_threads(int(self.declare_parameter("threads", 1).value))
-        device = self.declare_parameter("device", "cpu").value  # cpu | cuda | cuda:N | auto
-        self.runner = PolicyRunner(checkpoint, seed, device)
-        self.streams: dict[str, dict[float, object]] = {
-            "audio": {},
-            "odom": {},
-            "occupancy": {},
-            "acoustic": {},
-            "depth": {},
-        }
-        self.gate = EpisodeGate()
-        self.pending: DecisionRequest | None = None
-        self.answers: dict[tuple[int, float], Waypoint] = {}  # (request id, stamp) -> answer
-        self.actions: dict[float, DiscreteAction] = {}
-        self.create_subscription(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
-        self.create_subscription(Odometry, "/odom", self.on_odom, qos.SENSOR)
-        self.create_subscription(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def configure(self) -> None:
+        value = self.get_parameter
+        self.frame_id = str(value("frame_id").value)
+        self.sample_rate = int(value("sample_rate").value)
+        threads = int(value("threads").value)
+        if threads < 1 or self.sample_rate < 1:
+            raise ValueError(f"threads and sample_rate must be positive, got {threads} and {self.sample_rate}")
+        torch.set_num_threads(threads)
+        checkpoint = str(value("checkpoint").value)
+        self.runner = PolicyRunner(checkpoint, int(value("seed").value), str(value("device").value))
+        self.sync = DecisionSync(self.runner.waypoints, float(value("keep_s").value))
+        kernels.warm_up()  # compiled (or loaded from the cache) now, not in the first callback
+        self.decisions = 0
         if self.runner.waypoints:
-            self.create_subscription(OccupancyGrid, "/avgen/occupancy", self.on_occupancy, qos.MAP)
-            self.create_subscription(AcousticGrid, "/avgen/acoustic_map", self.on_acoustic, qos.MAP)
-            self.create_subscription(DecisionRequest, "/avgen/decision_request", self.on_request, qos.COMMAND)
-            self.pub = self.create_publisher(Waypoint, "/avgen/waypoint", qos.COMMAND)
+            self.pub = self.publisher(Waypoint, "/avgen/waypoint", qos.COMMAND)
         else:
-            self.create_subscription(Image, "/camera/depth/image_raw", self.on_depth, qos.SENSOR)
-            self.pub = self.create_publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
+            self.pub = self.publisher(DiscreteAction, "/avgen/action", qos.COMMAND)
         self.get_logger().info(f"{self.runner.kind} policy from {checkpoint}")
 
-    # -- inputs -----------------------------------------------------------------------------------
-    def _keep(self, name: str, stamp, value) -> None:
-        t = convert.seconds(stamp)
-        stream = self.streams[name]
-        again = t in stream
-        stream[t] = value
-        for old in [k for k in stream if k < t - KEEP_S]:
-            del stream[old]
+    def activate(self) -> None:
+        self.subscribe(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
+        self.subscribe(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
         if self.runner.waypoints:
-            self._decide_waypoint()
-        elif name in ("audio", "depth"):
-            self._decide_action(t, again)
-
-    def on_episode(self, msg: EpisodeStatus) -> None:
-        t = convert.seconds(msg.header.stamp)
-        start = self.gate.status(msg.episode_id, t, msg.step)
-        if start is not None:  # a new episode: forget only what is stamped before its start
-            self.runner.new_episode(msg.episode_id)
-            gone = self.gate.before_start
-            if self.pending is not None and gone(convert.seconds(self.pending.header.stamp)):
-                self.pending = None
-            self.answers = {k: v for k, v in self.answers.items() if not gone(k[1])}
-            self.actions = {k: v for k, v in self.actions.items() if not gone(k)}
-            for stream in self.streams.values():
-                for stamp in [k for k in stream if gone(k)]:
-                    del stream[stamp]
-        if self.runner.waypoints:  # a decision may have waited for this status
-            self._decide_waypoint()
+            self.subscribe(Odometry, "/odom", self.on_odom, qos.SENSOR)
+            self.subscribe(OccupancyGrid, "/avgen/occupancy", self.on_occupancy, qos.MAP)
+            self.subscribe(AcousticGrid, "/avgen/acoustic_map", self.on_acoustic, qos.MAP)
+            self.subscribe(DecisionRequest, "/avgen/decision_request", self.on_request, qos.COMMAND)
         else:
-            self._decide_action(t, False)
+            self.subscribe(Image, "/camera/depth/image_raw", self.on_depth, qos.SENSOR)
+
+    def cleanup(self) -> None:
+        self.runner = None
+
+    def diagnostic_values(self) -> dict[str, object]:
+        return {
+            "agent": self.runner.kind,
+            "decisions": self.decisions,
+            "buffered inputs": sum(len(s) for s in self.sync.streams.values()),
+            "request pending": self.sync.pending is not None,
+        }
+
+    # -- inputs -----------------------------------------------------------------------------------
+    def on_episode(self, msg: EpisodeStatus) -> None:
+        reset, ready = self.sync.episode(msg.episode_id, convert.seconds(msg.header.stamp), msg.step)
+        if reset:
+            self.runner.new_episode(msg.episode_id)
+        self.dispatch(ready)
+
+    def _add(self, name: str, stamp, value) -> None:
+        self.dispatch(self.sync.add(name, convert.seconds(stamp), value))
 
     def on_audio(self, msg: BinauralAudio) -> None:
         try:
-            self._keep("audio", msg.header.stamp, convert.msg_to_audio(msg, self.sample_rate))
+            audio = convert.msg_to_audio(msg, self.sample_rate)
         except ValueError as exc:
             self.warn(f"audio dropped: {exc}")
+            return
+        self._add("audio", msg.header.stamp, audio)
 
     def on_odom(self, msg: Odometry) -> None:
         try:
-            self._keep("odom", msg.header.stamp, convert.odom_to_pose(msg))
+            pose = convert.odom_to_pose(msg)
         except ValueError as exc:
             self.warn(f"odometry dropped: {exc}")
+            return
+        self._add("odom", msg.header.stamp, pose)
 
     def on_depth(self, msg: Image) -> None:
         try:
-            self._keep("depth", msg.header.stamp, convert.msg_to_depth(msg, self.runner.config.model.depth_shape))
+            depth = convert.msg_to_depth(msg, self.runner.config.model.depth_shape)
         except ValueError as exc:
             self.warn(f"depth image dropped: {exc}")
+            return
+        self._add("depth", msg.header.stamp, depth)
 
     def on_occupancy(self, msg: OccupancyGrid) -> None:
         # Most steps need no decision: keep the raw grid, build the map only when one is asked for.
@@ -134,37 +148,37 @@ class PolicyNode(Node):
             msg.info.resolution,
             (msg.info.origin.position.x, msg.info.origin.position.y),
         )
-        self._keep("occupancy", msg.header.stamp, raw)
+        self._add("occupancy", msg.header.stamp, raw)
 
     def on_acoustic(self, msg: AcousticGrid) -> None:
-        self._keep("acoustic", msg.header.stamp, (convert.msg_to_acoustic(msg), msg.info.resolution))
+        self._add("acoustic", msg.header.stamp, (convert.msg_to_acoustic(msg), msg.info.resolution))
 
     def on_request(self, msg: DecisionRequest) -> None:
-        answered = self.answers.get((msg.request_id, convert.seconds(msg.header.stamp)))
-        if answered is not None:  # a retry: the answer was lost, not the decision to make
-            self.pub.publish(answered)
-            return
-        self.pending = msg
-        self._decide_waypoint()
+        self.dispatch(self.sync.request(msg.request_id, convert.seconds(msg.header.stamp), msg))
 
     # -- deciding ---------------------------------------------------------------------------------
-    def _decide_waypoint(self) -> None:
-        req = self.pending
-        if req is None:
-            return
-        t = convert.seconds(req.header.stamp)
-        s = self.streams
-        if not all(t in s[k] for k in ("audio", "odom", "occupancy", "acoustic")) or not self.gate.known(t):
-            return  # not everything of that step has arrived yet
-        pose = s["odom"][t]
-        values, resolution = s["acoustic"][t]
+    def dispatch(self, ready: list[Decision | Repeat]) -> None:
+        for item in ready:
+            if isinstance(item, Repeat):
+                self.pub.publish(item.answer)
+                continue
+            answer = self._waypoint(item) if self.runner.waypoints else self._action(item)
+            if answer is not None:
+                self.decisions += 1
+                self.sync.answered(item, answer)
+                self.pub.publish(answer)
+
+    def _waypoint(self, decision: Decision) -> Waypoint | None:
+        inputs, req = decision.inputs, decision.request
+        pose = inputs["odom"]
+        values, resolution = inputs["acoustic"]
         try:
-            occupancy = OccupancyMap.from_grid_values(*s["occupancy"][t])
+            occupancy = OccupancyMap.from_grid_values(*inputs["occupancy"])
         except ValueError as exc:
             self.warn(f"occupancy grid dropped: {exc}")
-            del s["occupancy"][t]
-            return
-        obs = self.runner.observation(s["audio"][t], pose, occupancy, values, resolution, req.navigable)
+            self.sync.drop("occupancy", decision.stamp)
+            return None
+        obs = self.runner.observation(inputs["audio"], pose, occupancy, values, resolution, req.navigable)
         d = self.runner.decide(obs, pose)
         msg = Waypoint(
             request_id=req.request_id,
@@ -176,30 +190,18 @@ class PolicyNode(Node):
         )
         msg.header.stamp, msg.header.frame_id = req.header.stamp, self.frame_id
         msg.target.x, msg.target.y = float(d.target[0]), float(d.target[1])
-        self.answers[(req.request_id, t)] = msg
-        for key in [k for k in self.answers if k[1] < t - KEEP_S]:
-            del self.answers[key]
-        self.pending = None
-        self.pub.publish(msg)
+        return msg
 
-    def _decide_action(self, t: float, again: bool) -> None:
-        s = self.streams
-        if t in self.actions:
-            if again:  # the sim published this step again: the action was lost
-                self.pub.publish(self.actions[t])
-            return
-        if t not in s["audio"] or t not in s["depth"] or not self.gate.known(t):
-            return
-        obs = self.runner.observation(s["audio"][t], None, depth=s["depth"][t])
+    def _action(self, decision: Decision) -> DiscreteAction:
+        obs = self.runner.observation(decision.inputs["audio"], None, depth=decision.inputs["depth"])
         d = self.runner.decide(obs, None)
         msg = DiscreteAction(action=d.index)
-        msg.header.stamp, msg.header.frame_id = convert.stamp(t), "base_link"
-        self.actions = {t: msg}
-        self.pub.publish(msg)
+        msg.header.stamp, msg.header.frame_id = convert.stamp(decision.stamp), "base_link"
+        return msg
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__):
+    if cli_help(argv, __doc__, PolicyNode):
         return 0
     return run(PolicyNode, argv)
 

@@ -239,6 +239,13 @@ def marker(
 _TYPESTORE = None
 
 
+def warm_up_cdr() -> None:
+    """Load rosbags' type store and build its OccupancyGrid serialiser now (about 1 s on an idle
+    core, many more on a loaded one): a node calls this when it is configured, so its first
+    published map does not stall its executor."""
+    occupancy_to_cdr(np.zeros((1, 1), dtype=np.int8), 1.0, (0.0, 0.0), Time())
+
+
 def occupancy_to_cdr(
     values: np.ndarray, resolution: float, origin: tuple[float, float], time: Time, frame_id: str = "odom"
 ) -> bytes:

@@ -1,7 +1,9 @@
-"""Running a node: init, spin, clean shutdown on Ctrl-C, configuration errors as one line."""
+"""Running a node: init, autostart, spin, clean shutdown on Ctrl-C, configuration errors as one
+line; ``--help`` lists the node's parameters from their declarations."""
 
 from __future__ import annotations
 
+import array
 import os
 import sys
 from collections.abc import Callable
@@ -19,6 +21,8 @@ def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
     node = None
     try:
         node = make_node()
+        if hasattr(node, "autostart_transitions"):  # a lifecycle node: configure + activate unless
+            node.autostart_transitions()  # autostart is off
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -46,15 +50,18 @@ class RateLimitedWarnings:
     """Warn about bad input without flooding the log: each distinct message at most once per
     ``period`` seconds, with a count of the repeats that were held back."""
 
-    def __init__(self, node: Node, period: float = 5.0) -> None:
+    def __init__(self, node: Node, period: float = 5.0, count: Callable[[str], None] | None = None) -> None:
         self.logger = node.get_logger()
         self.period = period
+        self.count = count  # told about every warning, held back or not (the node's diagnostics)
         self._last: dict[str, float] = {}
         self._held: dict[str, int] = {}
 
     def __call__(self, text: str) -> None:
         import time
 
+        if self.count is not None:
+            self.count(text)
         now = time.monotonic()
         last = self._last.get(text)
         if last is not None and now - last < self.period:
@@ -65,12 +72,51 @@ class RateLimitedWarnings:
         self.logger.warning(text + (f" ({held} more since the last report)" if held else ""))
 
 
-def cli_help(argv: list[str] | None, text: str) -> bool:
-    """Print ``text`` for -h / --help (nodes take their settings as ROS parameters)."""
+BUILT_IN_PARAMETERS = ("use_sim_time", "start_type_description_service")  # rclpy's own
+
+
+def parameter_help(node: Node) -> str:
+    """The node's declared parameters, as ``--help`` prints them: name, type, default, range and
+    description, from the same declarations ``ros2 param describe`` reads."""
+    lines = []
+    for name in sorted(n for n in node._parameters if n not in BUILT_IN_PARAMETERS):
+        param = node.get_parameter(name)
+        desc = node.describe_parameter(name)
+        value = param.value
+        if isinstance(value, str):
+            shown = f'"{value}"'
+        elif isinstance(value, (list, tuple, array.array)):
+            shown = "[" + ", ".join(map(str, value)) + "]"
+        else:
+            shown = str(value)
+        kind = param.type_.name.lower().replace("_array", "[]")
+        extra = ""
+        for r in (*desc.floating_point_range, *desc.integer_range):
+            extra = f", range {r.from_value} .. {r.to_value}"
+        lines.append(f"  {name} ({kind}, default {shown}{extra})")
+        if desc.description:
+            lines.append(f"      {desc.description}")
+    return "\n".join(lines)
+
+
+def cli_help(argv: list[str] | None, text: str, make_node: Callable[[], Node] | None = None) -> bool:
+    """Print ``text`` and, given ``make_node``, the node's parameters for -h / --help (nodes take
+    their settings as ROS parameters). Building the node only declares its parameters: lifecycle
+    nodes load nothing before they are configured."""
     argv = sys.argv if argv is None else argv
-    if "-h" in argv[1:] or "--help" in argv[1:]:
-        prog = os.path.basename(argv[0]) if argv else "node"
-        print(f"usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r FROM:=TO ...]]\n")
-        print(text.strip() + "\n")
-        return True
-    return False
+    if "-h" not in argv[1:] and "--help" not in argv[1:]:
+        return False
+    prog = os.path.basename(argv[0]) if argv else "node"
+    print(f"usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r FROM:=TO ...]]\n")
+    print(text.strip() + "\n")
+    if make_node is not None:
+        context = rclpy.Context()
+        rclpy.init(args=[], context=context)
+        try:
+            node = make_node(context=context)
+            print(f"parameters (also: ros2 param describe /{node.get_name()} NAME):")
+            print(parameter_help(node))
+            node.destroy_node()
+        finally:
+            context.try_shutdown()
+    return True

@@ -34,6 +34,14 @@ COMMAND = QoSProfile(
 )
 """Actions, waypoints, decision requests, episode status: reliable, depth 10."""
 
+HEARTBEAT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""Heartbeats: best effort, depth 1 (only the latest counts; a missed one is no news)."""
+
 CLOCK = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
@@ -41,4 +49,4 @@ CLOCK = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-__all__ = ["CLOCK", "COMMAND", "MAP", "SENSOR", "qos_profile_sensor_data"]
+__all__ = ["CLOCK", "COMMAND", "HEARTBEAT", "MAP", "SENSOR", "qos_profile_sensor_data"]

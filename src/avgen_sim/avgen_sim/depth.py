@@ -28,12 +28,12 @@ from avgen_sim.scene import Scene
 
 @dataclass(frozen=True)
 class DepthCamera:
-    width: int = 128
-    height: int = 128
-    hfov_deg: float = 90.0
-    sensor_height: float = 1.25
-    max_range: float = 10.0
-    min_range: float = 0.0
+    width: int = 128  # pixels
+    height: int = 128  # pixels
+    hfov_deg: float = 90.0  # horizontal field of view [degrees]
+    sensor_height: float = 1.25  # camera height above the floor [m]
+    max_range: float = 10.0  # [m]: farther surfaces read +Inf (REP-118)
+    min_range: float = 0.0  # [m]: nearer surfaces read -Inf (REP-118)
 
     @property
     def focal(self) -> float:

@@ -20,4 +20,3 @@ class EpisodeError(AvgenError):
 
 class SoundError(AvgenError):
     """A sound file or sound folder cannot be used."""
-

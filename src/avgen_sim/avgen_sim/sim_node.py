@@ -9,11 +9,17 @@ Publishes, all stamped with the sim time of step k (k seconds): /clock, /avgen/a
 (EpisodeStatus), and for RViz / Foxglove (fixed frame ``odom``): /avgen/scene_map (the scene's
 floor plan, transient local), /avgen/markers (agent, goal) and /avgen/trajectory (Path).
 Subscribes /avgen/action (DiscreteAction): applied only when its stamp is the current step's.
-Serves /avgen/reset_episode (ResetEpisode). If no valid action arrives within
+Serves /avgen/reset_episode (ResetEpisode) and /avgen/stop_episode (std_srvs/Trigger: aborts
+the running episode, reason "aborted: stopped"). If no valid action arrives within
 ``republish_after`` seconds (wall clock), the current step is published again, so a lost
-message never stalls the loop. Parameters: see config/sim_node.yaml in avgen_bringup;
-``sim.max_steps`` and ``republish_after`` can be changed while it runs (``ros2 param set``;
-max_steps from the next episode on), the others are read at start-up only.
+message never stalls the loop.
+
+A lifecycle node (avgen_ros.lifecycle): ``configure`` builds the scene library, sound bank and
+renderer and checks ``start_episode``; ``activate`` starts the action subscription, the reset
+service and the republish timer (and ``start_episode``). Parameters (``--help`` lists them;
+defaults in config/sim_node.yaml of avgen_bringup): ``sim.max_steps``, ``republish_after`` and
+``visuals_period`` can be changed while it runs (``ros2 param set``; max_steps from the next
+episode on), the others are read when it is configured.
 """
 
 from __future__ import annotations
@@ -23,17 +29,18 @@ import time
 
 import numpy as np
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
 from avgen_msgs.msg import BinauralAudio, DiscreteAction, EpisodeStatus
 from avgen_msgs.srv import ResetEpisode
 from avgen_ros import convert, qos
-from avgen_ros.node import RateLimitedWarnings, cli_help, run
-from avgen_ros.params import declare_config, startup_only, watch_config, watch_parameter
+from avgen_ros.lifecycle import SUCCESS, LifecycleNode, descriptor
+from avgen_ros.node import cli_help, run
+from avgen_ros.params import declare_config, read_config, startup_only, watch_config, watch_parameter
+from avgen_sim import kernels
 from avgen_sim.errors import AvgenError
 from avgen_sim.simloop import MODES, SimConfig, SimulationLoop
 from avgen_sim.visual import scene_grid_in_odom
@@ -41,55 +48,106 @@ from avgen_sim.visual import scene_grid_in_odom
 MODE_NAMES = {v: k for k, v in MODES.items()}
 
 
-class SimNode(Node):
-    def __init__(self) -> None:
-        super().__init__("sim_node")
-        self.warn = RateLimitedWarnings(self)
-        self.sim = SimulationLoop(declare_config(self, SimConfig, "sim"))
-        self.republish_after = self.declare_parameter("republish_after", 1.0).value
-        self.camera_frame = self.declare_parameter("camera_frame", "camera_depth_optical_frame").value
-        self.base_frame = self.declare_parameter("base_frame", "base_link").value
-        self.odom_frame = self.declare_parameter("odom_frame", "odom").value
-        start = self.declare_parameter("start_episode", "").value  # e.g. "test_unheard/0": reset at start-up
-        watch_config(self, "sim", lambda: self.sim.config, self.on_sim_config)
+class SimNode(LifecycleNode):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("sim_node", **kwargs)
+        declare_config(self, SimConfig, "sim", read=False)
+        self.republish_after = self.declare_parameter(
+            "republish_after",
+            1.0,
+            descriptor("wall seconds without a valid action before the current step is published again", low=0.001),
+        ).value
+        self.camera_frame = self.declare_parameter(
+            "camera_frame", "camera_depth_optical_frame", descriptor("frame_id of the depth image (REP-103 optical)")
+        ).value
+        self.base_frame = self.declare_parameter("base_frame", "base_link", descriptor("the robot's frame")).value
+        self.odom_frame = self.declare_parameter(
+            "odom_frame", "odom", descriptor("odometry frame (REP-105); the episode's start pose is its origin")
+        ).value
+        self.start_episode = self.declare_parameter(
+            "start_episode", "", descriptor('an episode to start once active, e.g. "test_unheard/0" ("": none)')
+        ).value
+        # Markers and trajectory are for people (RViz, Foxglove): at most every visuals_period s of
+        # wall clock, and always at an episode's first and last step; they cost the loop ~1 ms a step.
+        self.visuals_period = float(
+            self.declare_parameter(
+                "visuals_period",
+                0.1,
+                descriptor("wall seconds between two updates of /avgen/markers and /avgen/trajectory", low=0.0),
+            ).value
+        )
+        self.sim: SimulationLoop | None = None
+        watch_config(self, "sim", self.sim_config, self.on_sim_config)
         watch_parameter(
             self,
             "republish_after",
             lambda v: setattr(self, "republish_after", float(v)),
             lambda v: None if v > 0 else f"must be positive, got {v}",
         )
-        fixed = [f"sim.{f}" for f in SimConfig.STARTUP_ONLY]
-        startup_only(self, [*fixed, "camera_frame", "base_frame", "odom_frame", "start_episode"])
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos.CLOCK)
-        self.pub_audio = self.create_publisher(BinauralAudio, "/avgen/audio", qos.SENSOR)
-        self.pub_depth = self.create_publisher(Image, "/camera/depth/image_raw", qos.SENSOR)
-        self.pub_info = self.create_publisher(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
-        self.pub_odom = self.create_publisher(Odometry, "/odom", qos.SENSOR)
-        self.pub_status = self.create_publisher(EpisodeStatus, "/avgen/episode", qos.COMMAND)
-        self.pub_map = self.create_publisher(OccupancyGrid, "/avgen/scene_map", qos.MAP)
-        self.pub_markers = self.create_publisher(MarkerArray, "/avgen/markers", qos.COMMAND)
-        self.pub_traj = self.create_publisher(Path, "/avgen/trajectory", qos.COMMAND)
-        self.create_subscription(DiscreteAction, "/avgen/action", self.on_action, qos.COMMAND)
-        self.create_service(ResetEpisode, "/avgen/reset_episode", self.on_reset)
-        self.create_timer(0.05, self.on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.last_publish = time.monotonic()
-        self.republished = 0
-        self.traj = convert.GrowingPath()  # /avgen/trajectory of the current episode
-        # Markers and trajectory are for people (RViz, Foxglove): at most every visuals_period s of
-        # wall clock, and always at an episode's first and last step; they cost the loop ~1 ms a step.
-        self.visuals_period = float(self.declare_parameter("visuals_period", 0.1).value)
-        self.last_visuals = float("-inf")
         watch_parameter(
             self,
             "visuals_period",
             lambda v: setattr(self, "visuals_period", float(v)),
             lambda v: None if v >= 0 else f"must be at least 0, got {v}",
         )
-        if start:
-            split, _, index = start.partition("/")
-            self.start(self.sim.episode_for("benchmark", split, int(index or 0)))
+        fixed = [f"sim.{f}" for f in SimConfig.STARTUP_ONLY]
+        startup_only(self, [*fixed, "camera_frame", "base_frame", "odom_frame", "start_episode"])
+
+    def sim_config(self) -> SimConfig:
+        return self.sim.config if self.sim is not None else read_config(self, SimConfig, "sim")
+
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def configure(self) -> None:
+        self.sim = SimulationLoop(read_config(self, SimConfig, "sim"))
+        kernels.warm_up()  # compiled (or loaded from the cache) now, not in the first callback
+        self.pub_clock = self.publisher(ClockMsg, "/clock", qos.CLOCK)
+        self.pub_audio = self.publisher(BinauralAudio, "/avgen/audio", qos.SENSOR)
+        self.pub_depth = self.publisher(Image, "/camera/depth/image_raw", qos.SENSOR)
+        self.pub_info = self.publisher(CameraInfo, "/camera/depth/camera_info", qos.SENSOR)
+        self.pub_odom = self.publisher(Odometry, "/odom", qos.SENSOR)
+        self.pub_status = self.publisher(EpisodeStatus, "/avgen/episode", qos.COMMAND)
+        self.pub_map = self.publisher(OccupancyGrid, "/avgen/scene_map", qos.MAP)
+        self.pub_markers = self.publisher(MarkerArray, "/avgen/markers", qos.COMMAND)
+        self.pub_traj = self.publisher(Path, "/avgen/trajectory", qos.COMMAND)
+        self.last_publish = time.monotonic()
+        self.republished = 0
+        self.traj = convert.GrowingPath()  # /avgen/trajectory of the current episode
+        self.last_visuals = float("-inf")
+        self.first_episode = None  # start_episode, checked now: a bad one fails the configuration
+        if self.start_episode:
+            split, _, index = self.start_episode.partition("/")
+            if not index.isdigit():
+                raise AvgenError(f'start_episode: expected "SPLIT/INDEX", got "{self.start_episode}"')
+            self.first_episode = self.sim.episode_for("benchmark", split, int(index))
+
+    def activate(self) -> None:
+        self.subscribe(DiscreteAction, "/avgen/action", self.on_action, qos.COMMAND)
+        self.service(ResetEpisode, "/avgen/reset_episode", self.on_reset)
+        self.service(Trigger, "/avgen/stop_episode", self.on_stop)
+        self.timer(0.05, self.on_timer)
+        self.last_publish = time.monotonic()
+
+    def on_activate(self, state):
+        ret = super().on_activate(state)
+        if ret == SUCCESS and self.first_episode is not None:  # publishers are enabled only now
+            self.start(self.first_episode)
+            self.first_episode = None
+        return ret
+
+    def cleanup(self) -> None:
+        self.sim = None
+
+    def diagnostic_values(self) -> dict[str, object]:
+        st = self.sim.status
+        values = {"episode": st.episode_id or "(none)", "step": st.step, "steps republished": self.republished}
+        if self.sim.env is not None:  # built with the first episode
+            c = self.sim.env.depth_cache_stats
+            values["depth cache"] = f"{c['hits']} hits, {c['misses']} misses, capacity {c['capacity']}"
+        return values
 
     def on_sim_config(self, config: SimConfig) -> None:
+        if self.sim is None:  # not configured: configure reads the parameters
+            return
         self.sim.configure(config)
         self.get_logger().info(f"sim parameters changed (from the next episode): max_steps {config.max_steps}")
 
@@ -122,6 +180,18 @@ class SimNode(Node):
             return response
         response.success, response.message = True, "started"
         response.episode_id, response.max_steps = self.sim.status.episode_id, self.sim.status.max_steps
+        return response
+
+    def on_stop(self, request: Trigger.Request, response: Trigger.Response):
+        """Abort the running episode (a canceled FindSound goal): it ends as failed, "aborted: stopped"."""
+        if not self.sim.running:
+            response.success, response.message = False, "no episode is running"
+            return response
+        self.sim.abort("stopped")
+        self.publish_status()
+        self.publish_visuals(convert.stamp(self.sim.stamp))
+        response.success, response.message = True, f"episode {self.sim.status.episode_id} stopped"
+        self.get_logger().info(response.message)
         return response
 
     # -- stepping ---------------------------------------------------------------------------------
@@ -225,7 +295,7 @@ class SimNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__):
+    if cli_help(argv, __doc__, SimNode):
         return 0
     return run(SimNode, argv)
 

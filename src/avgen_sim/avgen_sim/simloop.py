@@ -26,12 +26,12 @@ MODES = {"benchmark": 0, "random": 1, "custom": 2}
 
 @dataclass(frozen=True)
 class SimConfig:
-    grid_size: float = 1.0
-    onset_mode: str = "steady"
-    max_steps: int = MAX_STEPS
-    sample_rate: int = 16000
+    grid_size: float = 1.0  # metres between nodes of the navigation graph (one MOVE_FORWARD)
+    onset_mode: str = "steady"  # "steady": a sound playing in a loop; "soundspaces": each second convolved anew
+    max_steps: int = MAX_STEPS  # low-level actions per episode before it fails (500 as SoundSpaces)
+    sample_rate: int = 16000  # Hz of the binaural audio published on /avgen/audio
     sound_folder: str = ""  # extra sounds (WAV / FLAC / OGG); their ids are paths relative to it
-    map_wall_height: float = 2.5
+    map_wall_height: float = 2.5  # metres: walls of a map_server map are extruded this high
 
     STARTUP_ONLY = ("grid_size", "onset_mode", "sample_rate", "sound_folder", "map_wall_height")
     """Fields that shape the scene library, sound bank and renderer built at start-up."""
