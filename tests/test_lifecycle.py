@@ -30,6 +30,7 @@ from avgen_bringup.lifecycle_manager import LifecycleError, LifecycleManager
 from avgen_common.errors import AvgenError
 from avgen_ros import qos
 from avgen_ros.lifecycle import LifecycleNode
+from avgen_ros.spin import spin_until
 
 pytestmark = pytest.mark.dds
 
@@ -86,12 +87,7 @@ class World:
         )
 
     def spin_until(self, condition, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return condition()
+        return spin_until(self.executor, condition, timeout, step=0.02)
 
     def echo(self, text: str, timeout: float = 3.0) -> bool:
         """Whether ``text`` sent to the talker comes back within ``timeout``."""
@@ -204,22 +200,14 @@ def test_a_node_without_autostart_waits_for_the_manager(tmp_path) -> None:
     executor = SingleThreadedExecutor(context=probe)
     executor.add_node(node)
 
-    def spin_until(condition, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            executor.spin_once(timeout_sec=0.02)
-        return condition()
-
     try:
-        manager = LifecycleManager(node, ["acoustic_node"], spin_until)
+        manager = LifecycleManager(node, ["acoustic_node"], lambda c, t: spin_until(executor, c, t))
         manager.wait_ready(["acoustic_node"], 60.0)
         assert manager.state("acoustic_node") == State.PRIMARY_STATE_UNCONFIGURED
         assert node.count_publishers("/avgen/acoustic_map") == 0
         manager.startup(60.0)
         assert manager.state("acoustic_node") == State.PRIMARY_STATE_ACTIVE
-        assert spin_until(lambda: node.count_subscribers("/avgen/audio") == 1, 10.0)
+        assert spin_until(executor, lambda: node.count_subscribers("/avgen/audio") == 1, 10.0)
         assert proc.alive()
     finally:
         executor.shutdown()

@@ -22,6 +22,7 @@ from avgen_msgs.action import FindSound
 from avgen_msgs.msg import EpisodeStatus
 from avgen_msgs.srv import ResetEpisode
 from avgen_ros import qos
+from avgen_ros.spin import spin_until
 
 RUNNING, SUCCEEDED, FAILED = 0, 1, 2
 
@@ -66,33 +67,7 @@ class EpisodeClient:
         self.path = msg
 
     def spin_until(self, condition: Callable[[], bool], timeout: float, tick: Callable[[], None] | None = None) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-            if tick is not None:
-                tick()
-        return condition()
-
-    def wait_for_graph(self, topics: list[str] | dict[str, int], timeout: float, tick=None) -> list[str]:
-        """Wait until the reset service answers and every topic has a publisher (and, for a dict
-        ``topic -> n``, at least n subscribers besides this client's own); returns what is still
-        missing (empty when the graph is up)."""
-        wanted = topics if isinstance(topics, dict) else dict.fromkeys(topics, 0)
-
-        def missing() -> list[str]:
-            out = [t for t in wanted if self.node.count_publishers(t) < 1]
-            for topic, n in wanted.items():
-                own = sum(1 for s in self.node.subscriptions if s.topic_name == topic)
-                if n and self.node.count_subscribers(topic) - own < n:
-                    out.append(f"{n} subscriber(s) of {topic}")
-            if not self.reset_client.service_is_ready():
-                out.append("service /avgen/reset_episode")
-            return out
-
-        self.spin_until(lambda: not missing(), timeout, tick)
-        return missing()
+        return spin_until(self.executor, condition, timeout, tick)
 
     def run_episode(self, split: str, index: int, timeout: float, tick=None) -> EpisodeResult:
         request = ResetEpisode.Request(mode=ResetEpisode.Request.MODE_BENCHMARK, split=split, index=index)

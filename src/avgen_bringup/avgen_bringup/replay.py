@@ -49,6 +49,7 @@ from avgen_perception.occupancy import OccupancyMap
 from avgen_planner.planner import navigable_mask, waypoint_offset
 from avgen_policy.checkpoint import load
 from avgen_ros import convert, qos
+from avgen_ros.spin import spin_until
 from avgen_sim.cli import tool
 from avgen_sim.errors import AvgenError
 
@@ -185,13 +186,7 @@ class Driver:
         self.actions[convert.seconds(msg.header.stamp)] = msg
 
     def spin_until(self, condition: Callable[[], bool], timeout: float, tick: Callable[[], None]) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-            tick()
-        return condition()
+        return spin_until(self.executor, condition, timeout, tick, step=0.02)
 
     def graph_ready(self) -> list[str]:
         """What the node graph still lacks for a replay (empty when ready)."""
