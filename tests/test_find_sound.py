@@ -56,7 +56,8 @@ def test_every_node_is_active_for_ros2_lifecycle(graph) -> None:
     g, _, _ = graph
     for spec in g.supervisor.procs:
         r = ros2("lifecycle", "get", f"/{spec}")
-        assert r.returncode == 0 and r.stdout.strip() == "active [3]", (spec, r.stdout, r.stderr)
+        # the last line: Fast DDS may print a shared-memory port warning first when test runs overlap
+        assert r.returncode == 0 and r.stdout.strip().splitlines()[-1] == "active [3]", (spec, r.stdout, r.stderr)
     r = ros2("lifecycle", "nodes", "--spin-time", "5")
     assert set(r.stdout.split()) >= {f"/{n}" for n in g.supervisor.procs}, r.stdout
 
@@ -119,3 +120,15 @@ def test_a_cancel_mid_episode_stops_the_episode(graph) -> None:
     # and the navigator takes the next goal
     r = client.find_sound("test_unheard", 2, 120.0, g.poll)
     assert r.episode_id == "test_unheard/0002" and r.reason in ("success", "wrong_stop", "max_steps"), r
+
+
+def test_monitor_prints_every_nodes_health(graph) -> None:
+    g, _, _ = graph
+    r = ros2("run", "avgen_bringup", "monitor", "--once", "--nodes", "6", "--timeout", "60")
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = r.stdout.splitlines()
+    lines = lines[next(i for i, line in enumerate(lines) if line.split()[:3] == ["node", "level", "message"]) :]
+    rows = {line.split()[0]: line for line in lines[1:]}
+    assert set(rows) >= {f"/{n}" for n in g.supervisor.procs}, r.stdout
+    assert "step:" in rows["/sim_node"] and "agent: av_wan" in rows["/policy_node"], r.stdout
+    assert "Hz" in rows["/policy_node"], r.stdout  # its busiest input, with rate and latency
