@@ -103,18 +103,33 @@ def read_map_yaml(path: str | Path) -> MapMetadata:
     return MapMetadata(image_path, resolution, origin, occupied, free, negate, mode)
 
 
+MAX_MAP_PIXELS = 25_000_000  # a 250 m x 250 m floor at 5 cm: the reader's float arrays stay under 1 GB
+
+
 def read_occupancy(meta: MapMetadata) -> np.ndarray:
-    """OccupancyGrid values (int8: 0..100, -1 unknown), row 0 = smallest y (as msg.data)."""
+    """OccupancyGrid values (int8: 0..100, -1 unknown), row 0 = smallest y (as msg.data). An image
+    whose header claims more than MAX_MAP_PIXELS is refused before it is decoded."""
     from PIL import Image, UnidentifiedImageError
 
     try:
         with Image.open(meta.image) as img:
+            w, h = img.size
+            if w * h > MAX_MAP_PIXELS:
+                raise SceneError(
+                    in_file(
+                        meta.image,
+                        f"map image is {w} x {h} pixels, more than the {MAX_MAP_PIXELS / 1e6:.0f} M this reader "
+                        "takes (a 250 m x 250 m floor at 5 cm): crop or downsample it",
+                    )
+                )
             img.load()
             bands = img.getbands()
             mode = img.mode
             arr = np.asarray(img)
     except FileNotFoundError:
         raise SceneError(in_file(meta.image, "map image not found")) from None
+    except Image.DecompressionBombError as exc:  # PIL's own limit, checked as it opens the file
+        raise SceneError(in_file(meta.image, f"map image is too large ({exc}): crop or downsample it")) from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
         raise SceneError(in_file(meta.image, f"cannot read map image ({exc})")) from None
     if arr.ndim == 2:

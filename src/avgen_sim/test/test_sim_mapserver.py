@@ -140,6 +140,18 @@ def test_missing_yaml_and_missing_or_corrupt_image(tmp_path):
         scene_from_map(good)
 
 
+def test_a_huge_image_header_is_refused_before_decoding(tmp_path):
+    """A PGM whose header claims 30000 x 30000 pixels (and holds 16 bytes): one clear line, no
+    decompression-bomb traceback and no 900 MB allocation."""
+    good = write_map(tmp_path, np.full((5, 5), 254, dtype=np.uint8))
+    (tmp_path / "map.pgm").write_bytes(b"P5\n30000 30000\n255\n" + bytes(16))
+    with pytest.raises(SceneError, match=r"map\.pgm: map image is too large \(.*900000000 pixels.*\): crop"):
+        scene_from_map(good)
+    (tmp_path / "map.pgm").write_bytes(b"P5\n6000 6000\n255\n" + bytes(16))  # under PIL's limit, over ours
+    with pytest.raises(SceneError, match=r"map\.pgm: map image is 6000 x 6000 pixels, more than the 25 M"):
+        scene_from_map(good)
+
+
 def test_map_without_free_space(tmp_path):
     path = write_map(tmp_path, np.zeros((6, 6), dtype=np.uint8))
     with pytest.raises(SceneError, match="the map has no free cells"):
