@@ -17,13 +17,12 @@ from action_msgs.msg import GoalStatus
 from rclpy.action import ActionClient
 from rclpy.action.graph import (
     get_action_client_names_and_types_by_node,
-    get_action_names_and_types,
     get_action_server_names_and_types_by_node,
 )
 
 from avgen_ros2cli.api.graph import NODE_NAME_PREFIX, CliNode
 from avgen_ros2cli.api.messages import SetFieldError, message_to_yaml, new_message, set_message_fields
-from avgen_ros2cli.api.options import list_spin_time, lookup_timeout
+from avgen_ros2cli.api.options import lookup_timeout
 
 CANCEL_TIMEOUT = 10.0  # the most a Ctrl-C waits for the server to answer the cancel request
 
@@ -63,10 +62,6 @@ def get_action(identifier: str) -> Any:
 # -- graph ------------------------------------------------------------------------------------
 
 
-def action_names_and_types(cli: CliNode) -> list[tuple[str, list[str]]]:
-    return sorted((name, list(types)) for name, types in get_action_names_and_types(cli.node))
-
-
 def clients_and_servers(cli: CliNode, action: str) -> tuple[list[tuple[str, list[str]]], list[tuple[str, list[str]]]]:
     """(node, types) of every action client and server of ``action`` (a fully qualified name)."""
     clients, servers = [], []
@@ -81,12 +76,6 @@ def clients_and_servers(cli: CliNode, action: str) -> tuple[list[tuple[str, list
     return sorted(clients), sorted(servers)
 
 
-def list_actions(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
-    with CliNode(args) as cli:
-        cli.spin_for(list_spin_time(args))
-        return action_names_and_types(cli)
-
-
 def action_types(args: argparse.Namespace) -> list[str] | None:
     """The types of ``args.action_name`` once discovered (None after the lookup timeout)."""
     with CliNode(args) as cli:
@@ -95,7 +84,7 @@ def action_types(args: argparse.Namespace) -> list[str] | None:
 
         def discovered() -> bool:
             nonlocal found
-            found = next((t for n, t in action_names_and_types(cli) if n == action), None)
+            found = next((t for n, t in cli.action_names_and_types() if n == action), None)
             return found is not None
 
         cli.spin_until(discovered, lookup_timeout(args))

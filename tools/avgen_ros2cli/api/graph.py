@@ -26,16 +26,15 @@ from rclpy.expand_topic_name import expand_topic_name
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSPresetProfiles, QoSProfile, QoSReliabilityPolicy
-from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rclpy.validate_full_topic_name import validate_full_topic_name
 
 from avgen_ros2cli.api.graphview import (
     BY_NODE,
+    UNKNOWN_NODE_NAME,
     Endpoint,
-    NodeName,
+    GraphQueries,
+    NodeName,  # noqa: F401 - the verbs import it from here
     absolute_name,  # noqa: F401 - the verbs import it from here
-    node_name,
-    node_name_is_hidden,
 )
 from avgen_ros2cli.api.messages import get_message
 from avgen_ros2cli.api.options import (
@@ -48,8 +47,6 @@ from avgen_ros2cli.api.options import (
 )
 
 NODE_NAME_PREFIX = "_ros2cli"
-HIDDEN_NODE_PREFIX = "_"
-UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"  # what rmw reports before a node's graph information arrives
 STEP = 0.05  # spin granularity: how quickly a wait notices its condition (and Ctrl-C)
 
 
@@ -127,8 +124,9 @@ class GraphSettler:
         )
 
 
-class CliNode:
-    """The command's own node and executor on a private Context (closed on exit)."""
+class CliNode(GraphQueries):
+    """The command's own node and executor on a private Context (closed on exit); the graph
+    methods (``GraphQueries``) on what this node has discovered."""
 
     def __init__(self, args: argparse.Namespace | None = None, node_name: str | None = None) -> None:
         self.context = rclpy.Context()
@@ -210,60 +208,19 @@ class CliNode:
             raise RuntimeError(str(exc)) from None
         return expanded
 
-    def topic_names_and_types(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
-        found = self.node.get_topic_names_and_types()
-        return sorted((n, t) for n, t in found if include_hidden or not topic_or_service_is_hidden(n))
+    def _node_names_and_namespaces(self) -> list:
+        return self.node.get_node_names_and_namespaces()
 
-    def topic_types(self, topic: str) -> list[str] | None:
-        for name, types in self.node.get_topic_names_and_types():
-            if name == topic:
-                return types
-        return None
+    def _topic_names_and_types(self) -> list:
+        return self.node.get_topic_names_and_types()
 
-    def wait_for_topic(self, topic: str, timeout: float) -> list[str] | None:
-        """The topic's types once it is discovered, or None after ``timeout`` s."""
-        types: list[str] | None = None
+    def _service_names_and_types(self) -> list:
+        return self.node.get_service_names_and_types()
 
-        def found() -> bool:
-            nonlocal types
-            types = self.topic_types(topic)
-            return types is not None
+    def _action_names_and_types(self) -> list:
+        from rclpy.action import get_action_names_and_types
 
-        self.spin_until(found, timeout)
-        return types
-
-    def wait_for_endpoint_names(self, topic: str, timeout: float) -> bool:
-        """Wait until every publisher and subscription of ``topic`` has its node's name (rmw
-        reports ``_NODE_NAME_UNKNOWN_`` until the node's graph information has arrived)."""
-
-        def named() -> bool:
-            infos = [*self.node.get_publishers_info_by_topic(topic), *self.node.get_subscriptions_info_by_topic(topic)]
-            return all(i.node_name != UNKNOWN_NODE_NAME for i in infos)
-
-        return self.spin_until(named, timeout)
-
-    def node_names(self, include_hidden: bool = False) -> list[NodeName]:
-        names = [node_name(n, ns) for n, ns in self.node.get_node_names_and_namespaces()]
-        return [n for n in names if include_hidden or not node_name_is_hidden(n.name)]
-
-    def wait_for_node(self, full_name: str, timeout: float, include_hidden: bool = True) -> list[NodeName]:
-        """Every discovered node called ``full_name`` (empty after ``timeout`` s without one)."""
-        matches: list[NodeName] = []
-
-        def found() -> bool:
-            nonlocal matches
-            matches = [n for n in self.node_names(include_hidden) if n.full_name == full_name]
-            return bool(matches)
-
-        self.spin_until(found, timeout)
-        return matches
-
-    def service_names(self) -> set[str]:
-        return {name for name, _ in self.node.get_service_names_and_types()}
-
-    def service_names_and_types(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
-        found = self.node.get_service_names_and_types()
-        return sorted((n, t) for n, t in found if include_hidden or not topic_or_service_is_hidden(n))
+        return get_action_names_and_types(self.node)
 
     def count_publishers(self, topic: str) -> int:
         return self.node.count_publishers(topic)

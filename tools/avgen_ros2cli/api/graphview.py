@@ -4,8 +4,8 @@
 starting it first when there is none (the first answer of a new daemon comes once its graph has
 settled); with ``--no-daemon``, or when the daemon cannot be started (one line on stderr says
 why), the command's own ``CliNode``, whose listings wait until the graph has settled. Both have
-the same graph methods. Nothing here imports rclpy: through the daemon a listing costs a
-Python start and a few socket round trips.
+the same graph methods (``GraphQueries``, on a few primitives each implements). Nothing here
+imports rclpy: through the daemon a listing costs a Python start and a few socket round trips.
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ from avgen_ros2cli.api.options import LIST_SPIN_TIME, LOOKUP_TIMEOUT
 # What ``names_and_types_by_node`` answers: rclpy's get_<kind>_names_and_types_by_node.
 BY_NODE = ("subscriber", "publisher", "service", "client", "action_server", "action_client")
 POLL = 0.1  # how often a lookup through the daemon asks again
+HIDDEN_NODE_PREFIX = "_"
+UNKNOWN_NODE_NAME = "_NODE_NAME_UNKNOWN_"  # what rmw reports before a node's graph information arrives
 
 
 class NodeName(NamedTuple):
@@ -48,7 +50,7 @@ def node_name(name: str, namespace: str) -> NodeName:
 
 
 def node_name_is_hidden(name: str) -> bool:
-    return not name or name.startswith("_")
+    return not name or name.startswith(HIDDEN_NODE_PREFIX)
 
 
 def name_is_hidden(name: str) -> bool:
@@ -60,7 +62,87 @@ def _names_and_types(found: list, include_hidden: bool) -> list[tuple[str, list[
     return sorted((n, list(t)) for n, t in found if include_hidden or not name_is_hidden(n))
 
 
-class DaemonGraph:
+class GraphQueries:
+    """The graph methods of the verbs, the same through the daemon (``DaemonGraph``) and through a
+    node of the command's own (``graph.CliNode``). Each implements the primitives: the graph's
+    node names and namespaces, topic / service / action names and types (as rclpy answers them),
+    a topic's ``endpoints`` and ``spin_until`` (wait, bounded, until a condition holds)."""
+
+    def _node_names_and_namespaces(self) -> list:
+        raise NotImplementedError
+
+    def _topic_names_and_types(self) -> list:
+        raise NotImplementedError
+
+    def _service_names_and_types(self) -> list:
+        raise NotImplementedError
+
+    def _action_names_and_types(self) -> list:
+        raise NotImplementedError
+
+    def endpoints(self, topic: str, publishers: bool) -> list[Endpoint]:
+        raise NotImplementedError
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        raise NotImplementedError
+
+    def topic_names_and_types(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
+        return _names_and_types(self._topic_names_and_types(), include_hidden)
+
+    def topic_types(self, topic: str) -> list[str] | None:
+        for name, types in self._topic_names_and_types():
+            if name == topic:
+                return list(types)
+        return None
+
+    def wait_for_topic(self, topic: str, timeout: float) -> list[str] | None:
+        """The topic's types once it is discovered, or None after ``timeout`` s."""
+        types: list[str] | None = None
+
+        def found() -> bool:
+            nonlocal types
+            types = self.topic_types(topic)
+            return types is not None
+
+        self.spin_until(found, timeout)
+        return types
+
+    def wait_for_endpoint_names(self, topic: str, timeout: float) -> bool:
+        """Wait until every publisher and subscription of ``topic`` has its node's name (rmw
+        reports ``_NODE_NAME_UNKNOWN_`` until the node's graph information has arrived)."""
+        return self.spin_until(
+            lambda: all(e.node_name != UNKNOWN_NODE_NAME for p in (True, False) for e in self.endpoints(topic, p)),
+            timeout,
+        )
+
+    def node_names(self, include_hidden: bool = False) -> list[NodeName]:
+        names = [node_name(n, ns) for n, ns in self._node_names_and_namespaces()]
+        return [n for n in names if include_hidden or not node_name_is_hidden(n.name)]
+
+    def wait_for_node(self, full_name: str, timeout: float, include_hidden: bool = True) -> list[NodeName]:
+        """Every discovered node called ``full_name`` (empty after ``timeout`` s without one)."""
+        matches: list[NodeName] = []
+
+        def found() -> bool:
+            nonlocal matches
+            matches = [n for n in self.node_names(include_hidden) if n.full_name == full_name]
+            return bool(matches)
+
+        self.spin_until(found, timeout)
+        return matches
+
+    def service_names(self) -> set[str]:
+        return {name for name, _ in self._service_names_and_types()}
+
+    def service_names_and_types(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
+        return _names_and_types(self._service_names_and_types(), include_hidden)
+
+    def action_names_and_types(self) -> list[tuple[str, list[str]]]:
+        """Every action of the graph (hidden ones too, as ros2action lists them), sorted."""
+        return _names_and_types(self._action_names_and_types(), include_hidden=True)
+
+
+class DaemonGraph(GraphQueries):
     """The graph through the daemon's node (see ``avgen_ros2cli.api.daemon``)."""
 
     def __init__(self, path: Path) -> None:
@@ -122,52 +204,17 @@ class DaemonGraph:
     def expand_topic(self, topic: str) -> str:
         return self._call("expand_topic", topic)
 
-    def topic_names_and_types(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
-        return _names_and_types(self._call("get_topic_names_and_types"), include_hidden)
+    def _node_names_and_namespaces(self) -> list:
+        return self._call("get_node_names_and_namespaces")
 
-    def topic_types(self, topic: str) -> list[str] | None:
-        for name, types in self._call("get_topic_names_and_types"):
-            if name == topic:
-                return list(types)
-        return None
+    def _topic_names_and_types(self) -> list:
+        return self._call("get_topic_names_and_types")
 
-    def wait_for_topic(self, topic: str, timeout: float) -> list[str] | None:
-        types: list[str] | None = None
+    def _service_names_and_types(self) -> list:
+        return self._call("get_service_names_and_types")
 
-        def found() -> bool:
-            nonlocal types
-            types = self.topic_types(topic)
-            return types is not None
-
-        self.spin_until(found, timeout)
-        return types
-
-    def wait_for_endpoint_names(self, topic: str, timeout: float) -> bool:
-        from_daemon = "_NODE_NAME_UNKNOWN_"
-        return self.spin_until(
-            lambda: all(e.node_name != from_daemon for p in (True, False) for e in self.endpoints(topic, p)), timeout
-        )
-
-    def node_names(self, include_hidden: bool = False) -> list[NodeName]:
-        names = [node_name(n, ns) for n, ns in self._call("get_node_names_and_namespaces")]
-        return [n for n in names if include_hidden or not node_name_is_hidden(n.name)]
-
-    def wait_for_node(self, full_name: str, timeout: float, include_hidden: bool = True) -> list[NodeName]:
-        matches: list[NodeName] = []
-
-        def found() -> bool:
-            nonlocal matches
-            matches = [n for n in self.node_names(include_hidden) if n.full_name == full_name]
-            return bool(matches)
-
-        self.spin_until(found, timeout)
-        return matches
-
-    def service_names(self) -> set[str]:
-        return {name for name, _ in self._call("get_service_names_and_types")}
-
-    def service_names_and_types(self, include_hidden: bool = False) -> list[tuple[str, list[str]]]:
-        return _names_and_types(self._call("get_service_names_and_types"), include_hidden)
+    def _action_names_and_types(self) -> list:
+        return self._call("get_action_names_and_types")
 
     def count_publishers(self, topic: str) -> int:
         return self._call("count_publishers", topic)

@@ -3,47 +3,55 @@
 A lifecycle node is a node that offers ``<node>/get_state`` (lifecycle_msgs/srv/GetState). Its
 services are discovered a moment after the node itself, so the listings wait (bounded) until
 every node's services are known, and a verb for one node waits until that node's service is.
+The listings work on either graph of ``graphview.open_graph`` (the daemon's, or a ``CliNode``);
+the service calls need a ``CliNode``. Nothing but the service calls imports rclpy.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import argparse
+from typing import TYPE_CHECKING, Any
 
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetAvailableTransitions, GetState
 
-from avgen_ros2cli.api.graph import HIDDEN_NODE_PREFIX, CliNode, NodeName, absolute_name
+from avgen_ros2cli.api.graphview import HIDDEN_NODE_PREFIX, GraphQueries, NodeName, absolute_name
 from avgen_ros2cli.api.options import LOOKUP_TIMEOUT
+
+if TYPE_CHECKING:
+    from avgen_ros2cli.api.graph import CliNode
 
 SERVICE_TIMEOUT = 5.0  # the most a query (state, transitions) waits for its service and answer
 GET_STATE_TYPE = "lifecycle_msgs/srv/GetState"
 
 
-def _lifecycle_nodes(cli: CliNode, include_hidden: bool) -> list[NodeName]:
-    services = dict(cli.node.get_service_names_and_types())
-    return [n for n in cli.node_names(include_hidden) if GET_STATE_TYPE in services.get(f"{n.full_name}/get_state", [])]
+def _lifecycle_nodes(graph: GraphQueries, include_hidden: bool) -> list[NodeName]:
+    services = dict(graph.service_names_and_types(include_hidden=True))
+    nodes = graph.node_names(include_hidden)
+    return [n for n in nodes if GET_STATE_TYPE in services.get(f"{n.full_name}/get_state", [])]
 
 
 def _prefix(node: NodeName) -> str:
     return node.full_name.rstrip("/") + "/"
 
 
-def lifecycle_nodes(cli: CliNode, include_hidden: bool, spin_time: float) -> list[NodeName]:
-    """The lifecycle nodes of the graph, sorted, after ``spin_time`` s of discovery.
+def lifecycle_nodes(graph: GraphQueries, include_hidden: bool, args: argparse.Namespace) -> list[NodeName]:
+    """The lifecycle nodes of the graph, sorted, once it is discovered (``graph.discover``: the
+    daemon's graph at once, else until the graph has settled, or exactly ``--spin-time``).
 
     Then waits (at most LOOKUP_TIMEOUT) until every visible node has some service, so a node
     discovered just before the answer is not left out for want of its services (the command
     nodes of other ``ros2`` calls, hidden and without services, are not waited for).
     """
-    cli.spin_for(spin_time)
+    graph.discover(args)
 
     def services_known() -> bool:
-        services = cli.service_names()
-        nodes = [n for n in cli.node_names() if not n.name.startswith(HIDDEN_NODE_PREFIX)]
+        services = graph.service_names()
+        nodes = [n for n in graph.node_names() if not n.name.startswith(HIDDEN_NODE_PREFIX)]
         return all(any(s.startswith(_prefix(n)) for s in services) for n in nodes)
 
-    cli.spin_until(services_known, LOOKUP_TIMEOUT)
-    return sorted(set(_lifecycle_nodes(cli, include_hidden)), key=lambda n: n.full_name)
+    graph.spin_until(services_known, LOOKUP_TIMEOUT)
+    return sorted(set(_lifecycle_nodes(graph, include_hidden)), key=lambda n: n.full_name)
 
 
 def find_lifecycle_node(cli: CliNode, node_name: str, include_hidden: bool, timeout: float) -> str:

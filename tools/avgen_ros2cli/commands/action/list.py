@@ -16,9 +16,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> None:
-    from avgen_ros2cli.api.action import list_actions
+    from avgen_ros2cli.api.graphview import open_graph
 
-    actions = list_actions(args)
+    with open_graph(args) as graph:  # the daemon's graph, or a CliNode
+        graph.discover(args)
+        actions = graph.action_names_and_types()
     if args.count_actions:
         print(len(actions))
         return

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from avgen_ros2cli.api.options import add_node_arguments, list_spin_time
+from avgen_ros2cli.api.options import add_node_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,11 +14,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> None:
-    from avgen_ros2cli.api.graph import CliNode
+    from avgen_ros2cli.api.graphview import open_graph
     from avgen_ros2cli.api.lifecycle import lifecycle_nodes
 
-    with CliNode(args) as cli:
-        names = [n.full_name for n in lifecycle_nodes(cli, args.all, list_spin_time(args))]
+    with open_graph(args) as graph:  # the daemon's graph, or a CliNode
+        names = [n.full_name for n in lifecycle_nodes(graph, args.all, args)]
     if args.count_nodes:
         print(len(names))
     elif names:
