@@ -6,42 +6,38 @@ navigator's /avgen/find_sound) with a fake episode: feedback for each step, a re
 goal (its episode id, ``reason`` "success"), a goal of split "reject" rejected, one of split
 "abort" aborted, one of split "long" paced slowly so that the test can cancel it. An action
 client node beside it is what `info` must list as the client. The commands run as separate
-processes, as a user runs them; independent ones run concurrently. Every wait is on a condition
-(a printed line, a process exit, a server event) with a timeout; a listing, whose spin time is a
-fixed wait, spins briefly and runs again until it shows the action.
+processes, as a user runs them; independent ones run concurrently. `action list` goes through
+the daemon it starts (a runtime directory of this file's own, stopped at the end) and must print
+what it prints with `--no-daemon`. Every wait is on a condition (a printed line, a process exit,
+a server event) with a timeout; a listing with `--spin-time`, a fixed wait, spins briefly and
+runs again until it shows the action.
 """
 
 from __future__ import annotations
 
 import signal
-import subprocess
 import threading
-import time
-from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import pytest
-import rclpy
 import yaml
 from geometry_msgs.msg import Point
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
+from rosgraph import SpunPeer, Streaming, daemon_fixture, ok, peer_fixture, ros2_all
 
 from avgen_msgs.action import FindSound
 
 pytestmark = pytest.mark.dds
 
-ROOT = Path(__file__).resolve().parents[1]
-ROS2 = str(ROOT / "tools" / "bin" / "ros2")
 ACTION = "/test_find_sound"
 TYPE = "avgen_msgs/action/FindSound"
 SERVER = "avgen_action_server_peer"
 CLIENT = "avgen_action_client_peer"
 SPIN = "15"  # --spin-time for lookups: the most a command waits for its action (returns when found)
-LIST_SPIN = "1"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's): run again until complete
+LIST_SPIN = "1"  # --spin-time for a listing without the daemon (a fixed wait, as ros2cli's): run again until complete
 STEPS = 10  # the steps (feedback messages) of an episode, FAST_STEP s apart
 FAST_STEP = 0.05
 REJECT_SPLIT = "reject"
@@ -77,13 +73,11 @@ def result(goal: Any, steps: int, reason: str) -> Any:
     )
 
 
-class Peer:
+class Peer(SpunPeer):
     def __init__(self) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        super().__init__()
         self.server_node = Node(SERVER, context=self.context)
         self.client_node = Node(CLIENT, context=self.context)
-        self.stop = threading.Event()
         self.cancel_requested = threading.Event()
         self.lock = threading.Lock()
         self.finished: list[tuple[str, str]] = []  # (episode id, how the goal ended)
@@ -97,15 +91,9 @@ class Peer:
             callback_group=ReentrantCallbackGroup(),
         )
         self.client = ActionClient(self.client_node, FindSound, ACTION)
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
-        self.executor.add_node(self.server_node)
-        self.executor.add_node(self.client_node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        while not self.stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
+        self.spin(
+            self.server_node, self.client_node, executor=MultiThreadedExecutor(num_threads=4, context=self.context)
+        )
 
     def _cancel(self, goal_handle: Any) -> CancelResponse:
         self.cancel_requested.set()
@@ -132,116 +120,25 @@ class Peer:
         goal_handle.succeed()
         return self._done(goal, "succeeded", steps, "success")
 
-    def wait_for(self, condition: Callable[[], bool], timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.stop.wait(0.02)
-        return condition()
-
     def ended(self, episode: str) -> str | None:
         with self.lock:
             return next((how for e, how in self.finished if e == episode), None)
 
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(5)
-        self.executor.shutdown()
+    def destroy_entities(self) -> None:
         self.server.destroy()
         self.client.destroy()
-        self.server_node.destroy_node()
-        self.client_node.destroy_node()
-        self.context.try_shutdown()
 
 
-@pytest.fixture(scope="module")
-def peer():
-    p = Peer()
-    yield p
-    p.close()
-
-
-Command = list[str] | tuple[list[str], Callable[[str], bool]]
-
-
-def _run(args: list[str], deadline: float) -> subprocess.CompletedProcess:
-    proc = subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
-    return subprocess.CompletedProcess([ROS2, *args], proc.returncode, out, err)
-
-
-def ros2_all(commands: list[Command], timeout: float = 60) -> list[subprocess.CompletedProcess]:
-    """Run the commands concurrently; their results in order.
-
-    A command given as ``(args, shows)`` is a whole-graph listing, whose ``--spin-time`` is a fixed
-    wait: instead of a spin time long enough for the slowest discovery, it spins LIST_SPIN and runs
-    again, while it succeeds without ``shows(stdout)`` (what the test waits for has not been
-    discovered yet), until ``timeout``; its last run is the result.
-    """
-    deadline = time.monotonic() + timeout
-    results: list[Any] = [None] * len(commands)
-
-    def run(i: int, command: Command) -> None:
-        args, shows = command if isinstance(command, tuple) else (command, None)
-        while True:
-            results[i] = result = _run(args, deadline)
-            if shows is None or result.returncode != 0 or shows(result.stdout) or time.monotonic() >= deadline:
-                return
-
-    threads = [threading.Thread(target=run, args=(i, c), daemon=True) for i, c in enumerate(commands)]
-    for thread in threads:
-        thread.start()
-    for thread in threads:
-        thread.join()
-    return results
-
-
-def ok(result: subprocess.CompletedProcess) -> str:
-    assert result.returncode == 0, f"{result.args}: {result.stdout}{result.stderr}"
-    return result.stdout
+peer = peer_fixture(Peer)
+# `action list` starts the `ros2` daemon: in a runtime directory of this file's own, stopped (and
+# checked gone) when the file's tests are done.
+daemon = daemon_fixture()
 
 
 def block(text: str, title: str, end: str) -> Any:
     """The YAML printed after ``title`` (ros2cli indents only its first line) up to ``end``."""
     start = text.index(f"\n{title}:\n") + len(title) + 3
     return yaml.safe_load(text[start : text.index(end, start)].lstrip())
-
-
-class Streaming:
-    """A long-running command whose stdout lines are collected as they come."""
-
-    def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.lines: list[str] = []
-        self.cond = threading.Condition()
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            with self.cond:
-                self.lines.append(line.rstrip("\n"))
-                self.cond.notify_all()
-
-    def wait_for(self, condition: Callable[[list[str]], bool], timeout: float) -> list[str]:
-        with self.cond:
-            self.cond.wait_for(lambda: condition(self.lines) or self.proc.poll() is not None, timeout)
-            return list(self.lines)
-
-    def output(self, timeout: float) -> str:
-        try:
-            self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        self.reader.join(5)  # it has the last lines once stdout is closed
-        with self.cond:
-            return "\n".join(self.lines) + "\n"
 
 
 def goal_yaml(split: str, index: int = 0, seed: int = 0, timeout: float = 0.0) -> str:
@@ -265,19 +162,33 @@ def test_get_action_from_a_type_name():
 
 
 def test_list_info_and_type(peer: Peer):
-    listing, count, info, typed, kind, unknown = ros2_all(
+    def shown(out: str) -> bool:
+        return f"{ACTION} [{TYPE}]" in out.splitlines()
+
+    listings = [["action", "list"], ["action", "list", "-t"], ["action", "list", "-c"]]
+    results = ros2_all(
         [
-            (["action", "list", "-t", "--spin-time", LIST_SPIN], lambda out: f"{ACTION} [{TYPE}]" in out.splitlines()),
-            (["action", "list", "-c", "--spin-time", LIST_SPIN], lambda out: out.strip() not in ("", "0")),
+            *listings,  # through the daemon (the first of them starts it)
+            *[[*c, "--no-daemon"] for c in listings],  # a node of their own, until the graph has settled
+            (["action", "list", "-t", "--no-daemon", "--spin-time", LIST_SPIN], shown),  # exactly LIST_SPIN s
             ["action", "info", "--spin-time", SPIN, ACTION],
             ["action", "info", "-t", "--spin-time", SPIN, ACTION],
             ["action", "type", "--spin-time", SPIN, ACTION],
             ["action", "info", "--spin-time", "1", "/test_no_such_action"],
         ]
     )
+    through, direct = results[: len(listings)], results[len(listings) : 2 * len(listings)]
+    fixed, info, typed, kind, unknown = results[2 * len(listings) :]
+    # Through the daemon, a listing prints what it prints with --no-daemon.
+    for d, n in zip(through, direct, strict=True):
+        assert ok(d) == ok(n) and d.stderr == "", (
+            f"{d.args}: through the daemon\n{d.stdout}{d.stderr}\nwithout\n{n.stdout}"
+        )
+    names, listing, count = through
     # Membership, not equality: another test process that drew the same ROS_DOMAIN_ID may add actions.
-    assert f"{ACTION} [{TYPE}]" in ok(listing).splitlines()
-    assert int(ok(count)) >= 1
+    assert ACTION in ok(names).splitlines()
+    assert f"{ACTION} [{TYPE}]" in ok(listing).splitlines() and shown(ok(fixed))
+    assert int(ok(count)) == len(ok(names).splitlines())
     assert ok(info) == f"Action: {ACTION}\nAction clients: 1\n    /{CLIENT}\nAction servers: 1\n    /{SERVER}\n"
     assert ok(typed) == (
         f"Action: {ACTION}\nAction clients: 1\n    /{CLIENT} [{TYPE}]\nAction servers: 1\n    /{SERVER} [{TYPE}]\n"

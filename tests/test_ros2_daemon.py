@@ -14,28 +14,30 @@ process of that directory is left. Every wait is on a condition with a timeout.
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
-import tempfile
-import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rosgraph import NodeProcess, Probe
+from rosgraph import (
+    ROS2,
+    NodeProcess,
+    Probe,
+    SpunPeer,
+    daemon_fixture,
+    daemon_pids,
+    peer_fixture,
+    ros2,
+    ros2_all,
+    wait_until,
+)
 from std_msgs.msg import Int64, String
 
 pytestmark = pytest.mark.dds
 
-ROOT = Path(__file__).resolve().parents[1]
-ROS2 = str(ROOT / "tools" / "bin" / "ros2")
-SERVER = "avgen_ros2cli.api.daemon_server"
 PEER = "daemon_test_peer"
 STACK = [  # the five nodes as `stack` starts them: `ros2 run` with the avgen_bringup parameter files
     ("avgen_sim", "sim_node", "-p", "start_episode:=test_unheard/3"),  # drives an episode on its own
@@ -46,107 +48,30 @@ STACK = [  # the five nodes as `stack` starts them: `ros2 run` with the avgen_br
 ]
 
 
-def ros2(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run([ROS2, *args], capture_output=True, text=True, timeout=timeout)
-
-
-def ros2_all(commands: list[list[str]], timeout: float = 90) -> list[subprocess.CompletedProcess]:
-    """Run the commands concurrently; their results in order."""
-    procs = [subprocess.Popen([ROS2, *c], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in commands]
-    deadline = time.monotonic() + timeout
-    results = []
-    for cmd, proc in zip(commands, procs, strict=True):
-        try:
-            out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, err = proc.communicate()
-        results.append(subprocess.CompletedProcess([ROS2, *cmd], proc.returncode, out, err))
-    return results
-
-
-def daemon_pids(run_dir: Path) -> list[int]:
-    """Daemon processes serving a socket in ``run_dir``."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if SERVER.encode() in cmdline and any(arg.startswith(str(run_dir).encode()) for arg in cmdline):
-            pids.append(int(entry.name))
-    return pids
-
-
 def daemon_log(run_dir: Path) -> str:
     """What the daemons of ``run_dir`` wrote (when they started, when their graph settled)."""
     return "".join(f"--- {p.name}\n{p.read_text()}" for p in sorted(run_dir.glob("*.log")))
 
 
-def wait_until(condition, timeout: float, step: float = 0.05) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(step)
-    return condition()
+# The daemon's runtime directory for each test that asks for it; the finaliser stops the daemon
+# and checks that no daemon process is left (``rosgraph.isolated_daemon``).
+run_dir = daemon_fixture(scope="function", autouse=False)
 
 
-@pytest.fixture
-def run_dir(monkeypatch) -> Iterator[Path]:
-    """The daemon's runtime directory for this test (short: a Unix socket path has at most 107
-    bytes). The finaliser stops the daemon and checks that no daemon process is left."""
-    path = Path(tempfile.mkdtemp(prefix="avgen-daemon-"))
-    monkeypatch.setenv("AVGEN_ROS2_DAEMON_DIR", str(path))
-    try:
-        yield path
-    finally:
-        stop = ros2("daemon", "stop")
-        gone = wait_until(lambda: not daemon_pids(path), 10)
-        left = [] if gone else daemon_pids(path)
-        for pid in left:  # not expected: stop the leftover so that it cannot outlive the suite
-            os.kill(pid, signal.SIGKILL)
-        shutil.rmtree(path, ignore_errors=True)
-        assert stop.returncode == 0, stop.stdout + stop.stderr
-        assert not left, f"daemon processes left after `ros2 daemon stop`: {left}"
-
-
-class Peer:
+class Peer(SpunPeer):
     """A node of this test process (own Context, executor on a thread): a publisher, a
     subscription and its parameter services."""
 
     def __init__(self) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        super().__init__()
         self.node = Node(PEER, context=self.context)
         self.node.declare_parameter("gain", 1)
         self.node.create_publisher(String, "/daemon_test/chatter", 10)
         self.node.create_subscription(Int64, "/daemon_test/count", lambda m: None, 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        while not self.stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
+        self.spin(self.node)
 
 
-@pytest.fixture
-def peer() -> Iterator[Peer]:
-    p = Peer()
-    yield p
-    p.close()
+peer = peer_fixture(Peer, scope="function")
 
 
 def test_daemon_start_status_stop(run_dir: Path):
@@ -174,10 +99,10 @@ def test_verbs_through_the_daemon_print_what_they_print_without_it(run_dir: Path
     ]
     unavailable = {**os.environ, "AVGEN_ROS2_DAEMON_DIR": "/dev/null/avgen"}  # cannot be created
     fallback = subprocess.Popen(
-        [ROS2, "node", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=unavailable
+        [str(ROS2), "node", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=unavailable
     )
     # All at once: one of the first verbs starts the daemon, the others wait for its first answer.
-    results = ros2_all(verbs + [[*v, "--no-daemon"] for v in verbs])
+    results = ros2_all(verbs + [[*v, "--no-daemon"] for v in verbs], timeout=90)
     through, direct = results[: len(verbs)], results[len(verbs) :]
     fallback_out, fallback_err = fallback.communicate(timeout=60)
     assert ros2("daemon", "status").stdout == "The daemon is running\n"

@@ -4,33 +4,29 @@ A tiny rclpy LifecycleNode of this test process (its own Context, executor on a 
 thread) is driven through configure / activate / deactivate / cleanup by `ros2 lifecycle set`,
 and refuses a configure on request; a plain node beside it must not count as a lifecycle node.
 The commands run as separate processes, as a user runs them; independent ones run concurrently.
-Every wait is on a condition with a timeout (the commands' own discovery waits included; a
-listing, whose spin time is a fixed wait, spins briefly and runs again until it shows the node).
+The listings (`nodes`, `get` without a node) go through the daemon they start (a runtime
+directory of this file's own, stopped at the end) and must print what they print with
+`--no-daemon`. Every wait is on a condition with a timeout (the commands' own discovery waits
+included; a listing with `--spin-time`, a fixed wait, spins briefly and runs again until it shows
+the node).
 """
 
 from __future__ import annotations
 
-import subprocess
 import threading
-import time
-from collections.abc import Callable
-from pathlib import Path
-from typing import Any
 
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
+from rosgraph import SpunPeer, daemon_fixture, ok, peer_fixture, ros2, ros2_all
 
 pytestmark = pytest.mark.dds
 
-ROOT = Path(__file__).resolve().parents[1]
-ROS2 = str(ROOT / "tools" / "bin" / "ros2")
 PEER = "avgen_lc_peer"
 PLAIN = "avgen_plain_peer"
 SPIN = "15"  # --spin-time for lookups: the most a command waits for its node (returns when found)
-LIST_SPIN = "1"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's): run again until complete
+LIST_SPIN = "1"  # --spin-time for a listing without the daemon (a fixed wait, as ros2cli's): run again until complete
 
 UNCONFIGURED_TRANSITIONS = (
     "- configure [1]\n\tStart: unconfigured\n\tGoal: configuring\n"
@@ -69,85 +65,18 @@ class _Managed(LifecycleNode):
         return self._record("cleanup")
 
 
-class Peer:
+class Peer(SpunPeer):
     def __init__(self) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        super().__init__()
         self.managed = _Managed(self.context)
         self.plain = Node(PLAIN, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.managed)
-        self.executor.add_node(self.plain)
-        self.stop = threading.Event()
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
-
-    def _spin(self) -> None:
-        while not self.stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(5)
-        self.executor.shutdown()
-        self.managed.destroy_node()
-        self.plain.destroy_node()
-        self.context.try_shutdown()
+        self.spin(self.managed, self.plain)
 
 
-@pytest.fixture(scope="module")
-def peer():
-    p = Peer()
-    yield p
-    p.close()
-
-
-def ros2(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run([ROS2, *args], capture_output=True, text=True, timeout=timeout)
-
-
-Command = list[str] | tuple[list[str], Callable[[str], bool]]
-
-
-def _run(args: list[str], deadline: float) -> subprocess.CompletedProcess:
-    proc = subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
-    return subprocess.CompletedProcess([ROS2, *args], proc.returncode, out, err)
-
-
-def ros2_all(commands: list[Command], timeout: float = 60) -> list[subprocess.CompletedProcess]:
-    """Run the commands concurrently; their results in order.
-
-    A command given as ``(args, shows)`` is a whole-graph listing, whose ``--spin-time`` is a fixed
-    wait: instead of a spin time long enough for the slowest discovery, it spins LIST_SPIN and runs
-    again, while it succeeds without ``shows(stdout)`` (what the test waits for has not been
-    discovered yet), until ``timeout``; its last run is the result.
-    """
-    deadline = time.monotonic() + timeout
-    results: list[Any] = [None] * len(commands)
-
-    def run(i: int, command: Command) -> None:
-        args, shows = command if isinstance(command, tuple) else (command, None)
-        while True:
-            results[i] = result = _run(args, deadline)
-            if shows is None or result.returncode != 0 or shows(result.stdout) or time.monotonic() >= deadline:
-                return
-
-    threads = [threading.Thread(target=run, args=(i, c), daemon=True) for i, c in enumerate(commands)]
-    for thread in threads:
-        thread.start()
-    for thread in threads:
-        thread.join()
-    return results
-
-
-def ok(result: subprocess.CompletedProcess) -> str:
-    assert result.returncode == 0, f"{result.args}: {result.stdout}{result.stderr}"
-    return result.stdout
+peer = peer_fixture(Peer)
+# The listings start the `ros2` daemon: in a runtime directory of this file's own, stopped (and
+# checked gone) when the file's tests are done.
+daemon = daemon_fixture()
 
 
 def test_find_transition_by_label_or_id():
@@ -167,10 +96,15 @@ def test_find_transition_by_label_or_id():
 
 
 def test_nodes_get_and_list_in_the_unconfigured_state(peer: Peer):
-    nodes, count, get, listing, every, not_lifecycle, unknown, unavailable = ros2_all(
+    def shown(out: str) -> bool:
+        return f"/{PEER}" in out.splitlines()
+
+    listings = [["lifecycle", "nodes"], ["lifecycle", "nodes", "-c"], ["lifecycle", "get"]]  # get: every node
+    results = ros2_all(
         [
-            (["lifecycle", "nodes", "--spin-time", LIST_SPIN], lambda out: f"/{PEER}" in out.splitlines()),
-            (["lifecycle", "nodes", "-c", "--spin-time", LIST_SPIN], lambda out: out.strip() not in ("", "0")),
+            *listings,  # through the daemon (the first of them starts it)
+            *[[*c, "--no-daemon"] for c in listings],  # a node of their own, until the graph has settled
+            (["lifecycle", "nodes", "--no-daemon", "--spin-time", LIST_SPIN], shown),  # exactly LIST_SPIN s
             ["lifecycle", "get", "--spin-time", SPIN, f"/{PEER}"],
             ["lifecycle", "list", "--spin-time", SPIN, PEER],  # relative name: made absolute
             ["lifecycle", "list", "--spin-time", SPIN, f"/{PEER}", "--all"],
@@ -179,11 +113,21 @@ def test_nodes_get_and_list_in_the_unconfigured_state(peer: Peer):
             ["lifecycle", "set", "--spin-time", SPIN, f"/{PEER}", "activate"],
         ]
     )
+    through, direct = results[: len(listings)], results[len(listings) : 2 * len(listings)]
+    fixed, get, listing, every, not_lifecycle, unknown, unavailable = results[2 * len(listings) :]
+    # Through the daemon, a listing prints what it prints with --no-daemon.
+    for d, n in zip(through, direct, strict=True):
+        assert ok(d) == ok(n) and d.stderr == "", (
+            f"{d.args}: through the daemon\n{d.stdout}{d.stderr}\nwithout\n{n.stdout}"
+        )
+    nodes, count, every_state = through
     # Exactly these on this test's own domain; membership only, so that another test process that
     # drew the same ROS_DOMAIN_ID cannot fail it.
     listed = ok(nodes).splitlines()
     assert f"/{PEER}" in listed and f"/{PLAIN}" not in listed, listed  # the plain node has no lifecycle services
-    assert listed == sorted(listed) and int(ok(count)) >= 1
+    assert listed == sorted(listed) and int(ok(count)) == len(listed)
+    assert f"/{PEER}: unconfigured [1]" in ok(every_state).splitlines()
+    assert f"/{PEER}" in ok(fixed).splitlines()
     assert ok(get) == "unconfigured [1]\n"
     assert ok(listing) == UNCONFIGURED_TRANSITIONS
     text = ok(every)
@@ -199,13 +143,23 @@ def test_set_drives_the_node_through_its_lifecycle_and_a_refused_transition_fail
     node = f"/{PEER}"
     assert ok(ros2("lifecycle", "set", "--spin-time", SPIN, node, "configure")) == "Transitioning successful\n"
     assert ok(ros2("lifecycle", "set", "--spin-time", SPIN, node, "3")) == "Transitioning successful\n"  # by id
-    every, listing = ros2_all(
+
+    def active(out: str) -> bool:
+        return f"{node}: active [3]" in out.splitlines()
+
+    every, direct, fixed, listing = ros2_all(
         [
-            (["lifecycle", "get", "--spin-time", LIST_SPIN], lambda out: f"{node}: active [3]" in out.splitlines()),
+            ["lifecycle", "get"],  # through the daemon, which the first test started
+            ["lifecycle", "get", "--no-daemon"],
+            (["lifecycle", "get", "--no-daemon", "--spin-time", LIST_SPIN], active),
             ["lifecycle", "list", "--spin-time", SPIN, node],
         ]
     )
     assert f"{node}: active [3]" in ok(every).splitlines()  # without a node: every lifecycle node, named
+    assert ok(every) == ok(direct) and every.stderr == "", (
+        f"through the daemon\n{every.stdout}\nwithout\n{direct.stdout}"
+    )
+    assert f"{node}: active [3]" in ok(fixed).splitlines()
     assert ok(listing) == ACTIVE_TRANSITIONS
     assert ok(ros2("lifecycle", "set", "--spin-time", SPIN, node, "deactivate")) == "Transitioning successful\n"
     assert ok(ros2("lifecycle", "set", "--spin-time", SPIN, node, "cleanup")) == "Transitioning successful\n"

@@ -7,37 +7,18 @@ soon as it is discovered.
 
 from __future__ import annotations
 
-import subprocess
-import time
 from pathlib import Path
 
 import pytest
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rosgraph import NodeProcess
+from rosgraph import NodeProcess, ros2_all
 
 from avgen_ros2cli.api.params import describe_lines
 
 pytestmark = pytest.mark.dds
 
-ROOT = Path(__file__).resolve().parents[1]
-ROS2 = str(ROOT / "tools" / "bin" / "ros2")
 DESCRIBED = ["heartbeat_period", "sample_rate", "acoustic.size"]
 SPIN = "15"  # --spin-time: the most a command waits for the node (it goes on once it is found)
-
-
-def ros2_all(commands: list[list[str]], timeout: float = 60) -> list[subprocess.CompletedProcess]:
-    """Run the commands concurrently; their results in order."""
-    procs = [subprocess.Popen([ROS2, *c], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in commands]
-    deadline = time.monotonic() + timeout
-    results = []
-    for cmd, proc in zip(commands, procs, strict=True):
-        try:
-            out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, err = proc.communicate()
-        results.append(subprocess.CompletedProcess([ROS2, *cmd], proc.returncode, out, err))
-    return results
 
 
 def blocks(stdout: str) -> dict[str, list[str]]:

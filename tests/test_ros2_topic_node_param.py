@@ -11,26 +11,20 @@ independent ones run concurrently to keep the file quick. Every wait is on a con
 from __future__ import annotations
 
 import math
-import os
-import shutil
-import signal
 import subprocess
-import tempfile
 import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph import NodeProcess, Probe
+from rosgraph import NodeProcess, Probe, SpunPeer, Streaming, daemon_fixture, peer_fixture, ros2
+from rosgraph import ros2_all as run_concurrently
 from std_msgs.msg import Int64
 
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
@@ -43,8 +37,6 @@ from avgen_sim.world import SceneLibrary
 
 pytestmark = pytest.mark.dds
 
-ROOT = Path(__file__).resolve().parents[1]
-ROS2 = str(ROOT / "tools" / "bin" / "ros2")
 PEER = "avgen_cli_peer"
 SPIN = "15"  # --spin-time for lookups: the most a command waits for its topic / node (returns when found)
 LIST_SPIN = "5"  # --spin-time for whole-graph listings (a fixed wait, as ros2cli's, where no daemon answers)
@@ -133,12 +125,11 @@ def assert_subset(actual: Any, expected: Any, path: str = "") -> None:
         assert actual == expected and type(actual) is type(expected), f"{path}: {actual!r} != {expected!r}"
 
 
-class Peer:
+class Peer(SpunPeer):
     """The graph the commands look at: an rclpy node spun on a background thread."""
 
     def __init__(self) -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        super().__init__()
         self.node = Node(PEER, context=self.context)
         self.node.declare_parameter("gain", 1)
         self.node.declare_parameter("label", "x")
@@ -160,15 +151,7 @@ class Peer:
         self.node.create_subscription(Int64, "/cli_test/gain", lambda m: self._got("gain", m.data), RELIABLE)
         self.node.create_timer(0.2, self._publish_samples)
         self.node.create_timer(0.1, self._publish_gain)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.stop = threading.Event()
-        self.threads = [
-            threading.Thread(target=self._spin, daemon=True),
-            threading.Thread(target=self._hz, daemon=True),
-        ]
-        for thread in self.threads:
-            thread.start()
+        self.spin(self.node, also=(self._hz,))
 
     def _got(self, key: str, value: Any) -> None:
         with self.lock:
@@ -193,106 +176,22 @@ class Peer:
             self.hz_pub.publish(Int64(data=k))
             k += 1
 
-    def _spin(self) -> None:
-        while not self.stop.is_set():
-            self.executor.spin_once(timeout_sec=0.05)
 
-    def wait_for(self, condition: Callable[[], bool], timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.stop.wait(0.02)
-        return condition()
-
-    def close(self) -> None:
-        self.stop.set()
-        for thread in self.threads:
-            thread.join(5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
-
-
-@pytest.fixture(scope="module", autouse=True)
-def daemon_stopped_at_the_end():
-    """The list and info verbs start the `ros2` daemon (in a runtime directory of this file's
-    own); it is stopped when the file's tests are done."""
-    run_dir = tempfile.mkdtemp(prefix="avgen-daemon-")
-    before = os.environ.get("AVGEN_ROS2_DAEMON_DIR")
-    os.environ["AVGEN_ROS2_DAEMON_DIR"] = run_dir
-    try:
-        yield
-    finally:
-        stop = ros2("daemon", "stop")
-        if before is None:
-            os.environ.pop("AVGEN_ROS2_DAEMON_DIR")
-        else:
-            os.environ["AVGEN_ROS2_DAEMON_DIR"] = before
-        shutil.rmtree(run_dir, ignore_errors=True)  # a daemon whose socket file is gone exits, too
-        assert stop.returncode == 0, stop.stdout + stop.stderr
-
-
-@pytest.fixture(scope="module")
-def peer():
-    p = Peer()
-    yield p
-    p.close()
-
-
-def ros2(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run([ROS2, *args], capture_output=True, text=True, timeout=timeout)
+# The list and info verbs start the `ros2` daemon (in a runtime directory of this file's own); it
+# is stopped when the file's tests are done.
+daemon_stopped_at_the_end = daemon_fixture()
+peer = peer_fixture(Peer)
 
 
 def ros2_all(commands: list[list[str]], timeout: float = 90) -> list[subprocess.CompletedProcess]:
-    """Run the commands concurrently; their results in order."""
-    procs = [subprocess.Popen([ROS2, *c], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in commands]
-    deadline = time.monotonic() + timeout
-    results = []
-    for cmd, proc in zip(commands, procs, strict=True):
-        try:
-            out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            out, err = proc.communicate()
-        results.append(subprocess.CompletedProcess([ROS2, *cmd], proc.returncode, out, err))
-    return results
+    """``rosgraph.ros2_all``: the commands run concurrently, at most ``timeout`` s in all."""
+    return run_concurrently(commands, timeout)
 
 
 def yaml_document(result: subprocess.CompletedProcess) -> Any:
     assert result.returncode == 0, result.stdout + result.stderr
     assert result.stdout.endswith("---\n"), result.stdout
     return yaml.safe_load(result.stdout[: -len("---\n")])
-
-
-class Streaming:
-    """A long-running command (hz, bw) whose stdout lines are collected as they come."""
-
-    def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen([ROS2, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.lines: list[str] = []
-        self.cond = threading.Condition()
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            with self.cond:
-                self.lines.append(line.rstrip("\n"))
-                self.cond.notify_all()
-
-    def wait_for(self, condition: Callable[[list[str]], bool], timeout: float) -> list[str]:
-        with self.cond:
-            self.cond.wait_for(lambda: condition(self.lines) or self.proc.poll() is not None, timeout)
-            return list(self.lines)
-
-    def interrupt(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            return self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            return self.proc.wait()
 
 
 def test_qos_choices_are_rclpys_short_keys():
