@@ -29,7 +29,7 @@ test: lint ## lint + the whole fast pytest suite against the built workspace, on
 test-slow: setup ## the slow tests only (long training and benchmark checks)
 	@$(PYTEST) --run-slow -m slow
 
-demo: setup ## the five-node ROS stack on 5 test episodes with unheard sounds (shipped av_gen); pictures in runs/demo
+demo: setup ## the ROS node graph (lifecycle nodes, FindSound goals) on 5 test episodes with unheard sounds (shipped av_gen); pictures in runs/demo
 	@$(RUN) ros2 run avgen_bringup stack --episodes 5 --split test_unheard --checkpoint av_gen --out runs/demo
 
 benchmark: setup ## every benchmark, JSON into runs/benchmarks/ (simulator, training throughput, closed loop; compiled kernels beside the reference path)
