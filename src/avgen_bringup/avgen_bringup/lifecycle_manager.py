@@ -77,8 +77,10 @@ class LifecycleManager:
         self.spin_until = spin_until
         self.transition_timeout = transition_timeout
         self.bond_timeout = bond_timeout
-        self._change = {n: node.create_client(ChangeState, f"/{n}/change_state") for n in self.names}
-        self._get = {n: node.create_client(GetState, f"/{n}/get_state") for n in self.names}
+        self._change: dict = {}
+        self._get: dict = {}
+        for n in self.names:
+            self._clients(n)
         self.beats: dict[str, _Beat] = {}
         self._checked: float | None = None  # when unresponsive() last looked
         node.create_subscription(Heartbeat, HEARTBEAT_TOPIC, self._on_heartbeat, qos.HEARTBEAT)
@@ -120,9 +122,20 @@ class LifecycleManager:
             if b.state == State.PRIMARY_STATE_ACTIVE and now - b.received > self.bond_timeout
         ]
 
+    def _clients(self, name: str) -> None:
+        """(New) service clients of the node's lifecycle services."""
+        for clients in (self._change, self._get):
+            if name in clients:
+                self.node.destroy_client(clients[name])
+        self._change[name] = self.node.create_client(ChangeState, f"/{name}/change_state")
+        self._get[name] = self.node.create_client(GetState, f"/{name}/get_state")
+
     def forget(self, name: str) -> None:
-        """The node's process is gone: its last heartbeat says nothing any more."""
+        """The node's process is gone: its last heartbeat says nothing any more, and its service
+        clients are made anew (a client matched to the dead server was seen to leave the new
+        one's answers unheard)."""
         self.beats.pop(name, None)
+        self._clients(name)
 
     # -- transitions ------------------------------------------------------------------------------
     def _why(self, name: str, since: float) -> str:

@@ -35,7 +35,7 @@ from avgen_msgs.msg import EpisodeStatus, Waypoint
 from avgen_msgs.srv import ResetEpisode
 from avgen_ros import qos
 from avgen_ros.lifecycle import LifecycleNode, descriptor
-from avgen_ros.node import cli_help, run
+from avgen_ros.node import run
 
 SERVICE_TIMEOUT = 30.0  # s to wait for sim_node's answer to a reset or a stop
 
@@ -207,9 +207,7 @@ class NavigatorNode(LifecycleNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__, NavigatorNode):
-        return 0
-    return run(NavigatorNode, argv)
+    return run(NavigatorNode, argv, __doc__)
 
 
 if __name__ == "__main__":

@@ -16,18 +16,17 @@ from __future__ import annotations
 
 import sys
 
-from nav_msgs.msg import Odometry
-
-from avgen_msgs.msg import AcousticGrid, BinauralAudio, EpisodeStatus
+from avgen_msgs.msg import AcousticGrid, BinauralAudio
 from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
+from avgen_perception.map_node import MapFeedNode
 from avgen_perception.sync import MapFeed
 from avgen_ros import convert, qos
-from avgen_ros.lifecycle import LifecycleNode, descriptor
-from avgen_ros.node import cli_help, run
+from avgen_ros.lifecycle import descriptor
+from avgen_ros.node import run
 from avgen_ros.params import declare_config, declare_frame_and_sync, read_config, read_frame_and_sync
 
 
-class AcousticNode(LifecycleNode):
+class AcousticNode(MapFeedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__("acoustic_node", **kwargs)
         declare_config(self, AcousticMapConfig, "acoustic", read=False)
@@ -44,26 +43,13 @@ class AcousticNode(LifecycleNode):
         self.frame_id, tolerance, max_jump = read_frame_and_sync(self)
         self.map = AcousticMap(self.config)
         self.feed = MapFeed(self.map, self.publish, tolerance=tolerance, max_jump=max_jump)
-        self.episode_id = None
         self.pub = self.publisher(AcousticGrid, "/avgen/acoustic_map", qos.MAP)
 
     def activate(self) -> None:
-        self.subscribe(BinauralAudio, "/avgen/audio", self.on_audio, qos.SENSOR)
-        self.subscribe(Odometry, "/odom", self.on_odom, qos.SENSOR)
-        self.subscribe(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+        self.subscribe_feed(BinauralAudio, "/avgen/audio", self.on_audio)
 
     def cleanup(self) -> None:
         self.map = self.feed = None
-
-    def on_episode(self, msg: EpisodeStatus) -> None:
-        if msg.episode_id != self.episode_id:
-            self.episode_id = msg.episode_id
-            self.feed.new_episode(convert.seconds(msg.header.stamp))
-
-    def on_odom(self, msg: Odometry) -> None:
-        stamped = convert.stamped_pose(msg, self.warn)
-        if stamped is not None and self.feed.pose(*stamped):
-            self.warn("odometry jumped (new episode, relocalisation or time reset): starting a new map")
 
     def on_audio(self, msg: BinauralAudio) -> None:
         try:
@@ -82,9 +68,7 @@ class AcousticNode(LifecycleNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__, AcousticNode):
-        return 0
-    return run(AcousticNode, argv)
+    return run(AcousticNode, argv, __doc__)
 
 
 if __name__ == "__main__":

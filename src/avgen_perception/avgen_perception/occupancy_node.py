@@ -20,21 +20,20 @@ from __future__ import annotations
 
 import sys
 
-from nav_msgs.msg import OccupancyGrid, Odometry
+from nav_msgs.msg import OccupancyGrid
 from sensor_msgs.msg import Image
 
-from avgen_msgs.msg import EpisodeStatus
+from avgen_perception.map_node import MapFeedNode
 from avgen_perception.occupancy import OccupancyConfig, OccupancyMap
 from avgen_perception.sync import MapFeed
 from avgen_ros import convert, qos
-from avgen_ros.lifecycle import LifecycleNode
-from avgen_ros.node import cli_help, run
+from avgen_ros.node import run
 from avgen_ros.params import declare_config, declare_frame_and_sync, read_config, read_frame_and_sync
 from avgen_sim import kernels
 from avgen_sim.depth import DepthCamera
 
 
-class OccupancyNode(LifecycleNode):
+class OccupancyNode(MapFeedNode):
     def __init__(self, **kwargs) -> None:
         super().__init__("occupancy_node", **kwargs)
         declare_config(self, OccupancyConfig, "map", read=False)
@@ -49,29 +48,13 @@ class OccupancyNode(LifecycleNode):
         kernels.warm_up()  # compiled (or loaded from the cache) now, not in the first callback
         convert.warm_up_cdr()
         self.feed = MapFeed(self.map, self.publish, tolerance=tolerance, max_jump=max_jump)
-        self.episode_id = None
         self.pub = self.publisher(OccupancyGrid, "/avgen/occupancy", qos.MAP)
 
     def activate(self) -> None:
-        self.subscribe(Image, "/camera/depth/image_raw", self.on_depth, qos.SENSOR)
-        self.subscribe(Odometry, "/odom", self.on_odom, qos.SENSOR)
-        self.subscribe(EpisodeStatus, "/avgen/episode", self.on_episode, qos.COMMAND)
+        self.subscribe_feed(Image, "/camera/depth/image_raw", self.on_depth)
 
     def cleanup(self) -> None:
         self.map = self.feed = None
-
-    def on_episode(self, msg: EpisodeStatus) -> None:
-        if msg.episode_id != self.episode_id:
-            self.episode_id = msg.episode_id
-            start = convert.seconds(msg.header.stamp)
-            rebuilt = self.feed.new_episode(start)
-            what = "rebuilt from its first observations" if rebuilt else "from its first observation"
-            self.get_logger().info(f"new map for episode {msg.episode_id} at t={start:.3f} ({what})")
-
-    def on_odom(self, msg: Odometry) -> None:
-        stamped = convert.stamped_pose(msg, self.warn)
-        if stamped is not None and self.feed.pose(*stamped):
-            self.warn("odometry jumped (new episode, relocalisation or time reset): starting a new map")
 
     def on_depth(self, msg: Image) -> None:
         try:
@@ -90,9 +73,7 @@ class OccupancyNode(LifecycleNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__, OccupancyNode):
-        return 0
-    return run(OccupancyNode, argv)
+    return run(OccupancyNode, argv, __doc__)
 
 
 if __name__ == "__main__":

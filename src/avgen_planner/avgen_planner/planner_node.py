@@ -33,7 +33,7 @@ from avgen_planner.decision import DecisionConfig, DecisionLoop, Output
 from avgen_planner.planner import PlannerConfig
 from avgen_ros import convert, qos
 from avgen_ros.lifecycle import LifecycleNode
-from avgen_ros.node import cli_help, run
+from avgen_ros.node import run
 from avgen_ros.params import (
     declare_config,
     declare_frame_and_sync,
@@ -183,9 +183,7 @@ class PlannerNode(LifecycleNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__, PlannerNode):
-        return 0
-    return run(PlannerNode, argv)
+    return run(PlannerNode, argv, __doc__)
 
 
 if __name__ == "__main__":

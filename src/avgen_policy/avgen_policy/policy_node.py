@@ -38,7 +38,7 @@ from avgen_perception.sync import Decision, DecisionSync, Repeat
 from avgen_policy.runner import PolicyRunner
 from avgen_ros import convert, qos
 from avgen_ros.lifecycle import LifecycleNode, descriptor
-from avgen_ros.node import cli_help, run
+from avgen_ros.node import run
 from avgen_sim import kernels
 
 
@@ -201,9 +201,7 @@ class PolicyNode(LifecycleNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__, PolicyNode):
-        return 0
-    return run(PolicyNode, argv)
+    return run(PolicyNode, argv, __doc__)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,11 @@ from rclpy.node import Node
 from avgen_common.errors import AvgenError
 
 
-def run(make_node: Callable[[], Node], argv: list[str] | None = None) -> int:
+def run(make_node: Callable[..., Node], argv: list[str] | None = None, doc: str | None = None) -> int:
+    """A node's ``main``: ``--help`` (``doc`` and the node's declared parameters), else init,
+    autostart, spin until Ctrl-C; a configuration error is one line and exit status 1."""
+    if doc is not None and cli_help(argv, doc, make_node):
+        return 0
     rclpy.init(args=sys.argv if argv is None else argv)
     node = None
     try:

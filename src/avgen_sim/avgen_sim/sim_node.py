@@ -38,7 +38,7 @@ from avgen_msgs.msg import BinauralAudio, DiscreteAction, EpisodeStatus
 from avgen_msgs.srv import ResetEpisode
 from avgen_ros import convert, qos
 from avgen_ros.lifecycle import SUCCESS, LifecycleNode, descriptor
-from avgen_ros.node import cli_help, run
+from avgen_ros.node import run
 from avgen_ros.params import declare_config, read_config, startup_only, watch_config, watch_parameter
 from avgen_sim import kernels
 from avgen_sim.errors import AvgenError
@@ -295,9 +295,7 @@ class SimNode(LifecycleNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    if cli_help(argv, __doc__, SimNode):
-        return 0
-    return run(SimNode, argv)
+    return run(SimNode, argv, __doc__)
 
 
 if __name__ == "__main__":
