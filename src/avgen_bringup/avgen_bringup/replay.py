@@ -42,6 +42,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Image
 
 from avgen_bringup import replay_core as core
+from avgen_bringup.lifecycle_manager import LifecycleError, LifecycleManager
 from avgen_bringup.stack import parse_overrides
 from avgen_bringup.supervisor import NodeSpec, Supervisor
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
@@ -188,16 +189,27 @@ class Driver:
     def spin_until(self, condition: Callable[[], bool], timeout: float, tick: Callable[[], None]) -> bool:
         return spin_until(self.executor, condition, timeout, tick, step=0.02)
 
-    def graph_ready(self) -> list[str]:
-        """What the node graph still lacks for a replay (empty when ready)."""
-        need = [
-            (self.pub_audio, 2, "acoustic_node and policy_node on /avgen/audio"),
-            (self.pub_depth, 1 if self.waypoints else 2, "occupancy_node on /camera/depth/image_raw"),
-            (self.pub_odom, 3, "the three nodes on /odom"),
-        ]
-        if self.waypoints:
-            need.append((self.pub_request, 1, "policy_node on /avgen/decision_request"))
-        missing = [what for pub, count, what in need if pub.get_subscription_count() < count]
+    def graph_ready(self, nodes: list[str]) -> list[str]:
+        """What the replay still waits for before its first message (empty when ready): its
+        publishers are volatile, so each must have matched every subscription that the (active)
+        ``nodes`` declare on its topic, as the graph shows them; and the nodes' outputs must have
+        publishers. Nothing here counts subscribers by hand."""
+        mine = [self.pub_audio, self.pub_depth, self.pub_odom] + ([self.pub_request] if self.waypoints else [])
+        expected = dict.fromkeys((p.topic_name for p in mine), 0)
+        missing = []
+        for name in nodes:
+            try:
+                subs = {t for t, _ in self.node.get_subscriber_names_and_types_by_node(name, "/")}
+            except Exception:  # not discovered yet (rclpy's NodeNameNonExistentError)
+                subs = set()
+            if not subs:
+                missing.append(f"the subscriptions of {name}")
+            for topic in subs & set(expected):
+                expected[topic] += 1
+        for pub in mine:
+            short = expected[pub.topic_name] - pub.get_subscription_count()
+            if short > 0:
+                missing.append(f"{short} subscriber(s) of {pub.topic_name}")
         outputs = ["/avgen/occupancy", "/avgen/acoustic_map", "/avgen/waypoint" if self.waypoints else "/avgen/action"]
         missing += [f"a publisher of {t}" for t in outputs if self.node.count_publishers(t) < 1]
         return missing
@@ -426,15 +438,16 @@ def main(argv: list[str] | None = None) -> int:
         for i, steps in enumerate(runs):
             specs = []
             for name, package in NODES:
-                node_params = dict(overrides.get(name, {}))
+                node_params = {"autostart": "false", **overrides.get(name, {})}
                 if name == "policy_node":
                     node_params.setdefault("checkpoint", args.checkpoint)
                 specs.append(NodeSpec(name, package, name, str(config_dir / f"{name}.yaml"), node_params))
             supervisor = Supervisor(specs, out / "logs", max_restarts=0)
-            driver = None
+            driver = Driver(waypoints)
+            names = [s.name for s in specs]
+            manager = LifecycleManager(driver.node, names, lambda c, t, d=driver: d.spin_until(c, t, lambda: None))
             try:
                 supervisor.start()
-                driver = Driver(waypoints)
 
                 def tick(supervisor: Supervisor = supervisor) -> None:
                     if stop["now"]:
@@ -443,16 +456,19 @@ def main(argv: list[str] | None = None) -> int:
                     if events:
                         raise ReplayError(f"{events[0]} (see {out / 'logs'})")
 
-                if not driver.spin_until(lambda d=driver: not d.graph_ready(), args.graph_timeout, tick):
+                try:
+                    manager.startup(args.graph_timeout)  # configure all, then activate all
+                except LifecycleError as exc:
+                    raise ReplayError(f"the nodes did not come up: {exc} (see {out / 'logs'})") from None
+                if not driver.spin_until(lambda d=driver, n=names: not d.graph_ready(n), args.graph_timeout, tick):
                     raise ReplayError(
                         f"the nodes did not come up within {args.graph_timeout:.0f} s: missing "
-                        f"{', '.join(driver.graph_ready())} (see {out / 'logs'})"
+                        f"{', '.join(driver.graph_ready(names))} (see {out / 'logs'})"
                     )
                 result = replay_run(driver, rec, steps, i, args.every, planner_cfg, args.step_timeout, tick, request_id)
                 request_id += len(result.decisions)
             finally:
-                if driver is not None:
-                    driver.close()
+                driver.close()
                 supervisor.stop()
             decisions += result.decisions
             folder = out if len(runs) == 1 else out / f"run_{i:02d}"
