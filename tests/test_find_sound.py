@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import torch
 from ament_index_python.packages import get_package_share_directory
-from rosgraph import ROS2
+from rosgraph import ROS2, daemon_fixture
 
 from avgen_bringup.episodes import EpisodeClient
 from avgen_bringup.stack import managed_graph, node_specs
@@ -26,6 +26,7 @@ from avgen_policy.config import load_config
 
 pytestmark = pytest.mark.dds
 MAX_STEPS = 60
+daemon = daemon_fixture()  # the ros2 daemon the listings start is stopped with the module
 GOAL = "avgen_msgs/action/FindSound"
 
 
