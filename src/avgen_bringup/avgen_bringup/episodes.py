@@ -10,6 +10,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
 import rclpy
 from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Path
@@ -174,3 +175,10 @@ class EpisodeClient:
         self.executor.shutdown()
         self.node.destroy_node()
         self.context.try_shutdown()
+
+
+def odom_to_map(points: list, start: tuple[float, float], heading_yaw: float) -> np.ndarray:
+    """Trajectory points from the episode's odom frame back to the scene's map frame."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    c, s = np.cos(heading_yaw), np.sin(heading_yaw)
+    return np.column_stack([start[0] + c * p[:, 0] - s * p[:, 1], start[1] + s * p[:, 0] + c * p[:, 1]])

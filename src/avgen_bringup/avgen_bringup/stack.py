@@ -24,7 +24,7 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 
-from avgen_bringup.episodes import EpisodeClient
+from avgen_bringup.episodes import EpisodeClient, odom_to_map
 from avgen_bringup.lifecycle_manager import LifecycleError, LifecycleManager, ManagedGraph
 from avgen_bringup.supervisor import NodeSpec, Supervisor
 from avgen_policy.checkpoint import load
@@ -160,7 +160,6 @@ def main(argv: list[str] | None = None) -> int:
             if not args.no_pictures and r.trajectory_odom:
                 from avgen_sim.navgraph import HEADING_YAW
                 from avgen_sim.topdown import draw_episode
-                from avgen_sim.visual import odom_to_map
                 from avgen_sim.world import SceneLibrary
 
                 (out / "pictures").mkdir(exist_ok=True)
@@ -169,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
                     SceneLibrary(),
                     out / "pictures" / f"{r.episode_id.replace('/', '_')}.png",
                     f"{config.agent} through ROS: {r.episode_id} ({'success' if r.success else r.reason})",
-                    trajectory_xy=odom_to_map(r.trajectory_odom, (*ep.start, HEADING_YAW[ep.start_heading])),
+                    trajectory_xy=odom_to_map(r.trajectory_odom, ep.start, HEADING_YAW[ep.start_heading]),
                 )
     except KeyboardInterrupt:
         print("interrupted: stopping the graph", file=sys.stderr)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import sys
 import time
 
+import numpy as np
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image
@@ -42,7 +43,7 @@ from avgen_ros.params import declare_config, read_config, startup_only, watch_co
 from avgen_sim import kernels
 from avgen_sim.errors import AvgenError
 from avgen_sim.simloop import MODES, SimConfig, SimulationLoop
-from avgen_sim.visual import map_to_odom, scene_grid_in_odom
+from avgen_sim.visual import scene_grid_in_odom
 
 MODE_NAMES = {v: k for k, v in MODES.items()}
 
@@ -261,7 +262,14 @@ class SimNode(LifecycleNode):
 
     def publish_visuals(self, t) -> None:
         env = self.sim.env
-        goal = map_to_odom(env.episodes[0].goal, env.start_pose[0])[0]
+        x0, y0, yaw0 = env.start_pose[0]
+        c, s = np.cos(yaw0), np.sin(yaw0)
+
+        def to_odom(p):
+            dx, dy = p[0] - x0, p[1] - y0
+            return c * dx + s * dy, -s * dx + c * dy
+
+        goal = to_odom(np.asarray(env.episodes[0].goal))
         pose = self.sim.observation.pose
         markers = MarkerArray(
             markers=[
@@ -282,7 +290,7 @@ class SimNode(LifecycleNode):
             ]
         )
         self.pub_markers.publish(markers)
-        new = [tuple(p) for p in map_to_odom(self.sim.trajectory[len(self.traj) :], env.start_pose[0])]
+        new = [to_odom(p) for p in self.sim.trajectory[len(self.traj) :]]
         self.pub_traj.publish(self.traj.extend(new, t, self.odom_frame))
 
 

@@ -9,22 +9,6 @@ from avgen_sim.geometry import Raster, rasterize
 from avgen_sim.scene import Scene
 
 
-def map_to_odom(points, start_pose) -> np.ndarray:
-    """(N, 2) map-frame points in the episode's odom frame (its origin is the start pose)."""
-    x0, y0, yaw0 = (float(v) for v in start_pose)
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2) - (x0, y0)
-    c, s = np.cos(yaw0), np.sin(yaw0)
-    return np.column_stack([c * p[:, 0] + s * p[:, 1], -s * p[:, 0] + c * p[:, 1]])
-
-
-def odom_to_map(points, start_pose) -> np.ndarray:
-    """The inverse of :func:`map_to_odom`: (N, 2) odom points back in the scene's map frame."""
-    x0, y0, yaw0 = (float(v) for v in start_pose)
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    c, s = np.cos(yaw0), np.sin(yaw0)
-    return np.column_stack([x0 + c * p[:, 0] - s * p[:, 1], y0 + s * p[:, 0] + c * p[:, 1]])
-
-
 def scene_grid_in_odom(
     scene: Scene, start_pose: np.ndarray, resolution: float = 0.05, band: tuple[float, float] = (0.2, 1.5)
 ) -> tuple[np.ndarray, float, np.ndarray, float]:
@@ -32,5 +16,8 @@ def scene_grid_in_odom(
     built in the map frame and its origin pose expressed in odom (no resampling)."""
     raster = Raster.covering(scene.bounds, resolution)
     values = np.where(rasterize(scene.blocking_boxes(band), raster), 100, 0).astype(np.int8)
-    origin = map_to_odom(raster.origin[:2], start_pose)[0]
-    return values, resolution, origin, -float(start_pose[2])
+    x0, y0, yaw0 = (float(v) for v in start_pose)
+    c, s = np.cos(yaw0), np.sin(yaw0)
+    dx, dy = raster.origin[0] - x0, raster.origin[1] - y0
+    origin = np.array([c * dx + s * dy, -s * dx + c * dy])
+    return values, resolution, origin, -yaw0

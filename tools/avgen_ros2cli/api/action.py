@@ -9,6 +9,7 @@ a goal is pending or running cancels the goal before the command exits, as ros2c
 from __future__ import annotations
 
 import argparse
+import importlib
 import signal
 from typing import Any
 
@@ -20,13 +21,7 @@ from rclpy.action.graph import (
 )
 
 from avgen_ros2cli.api.graph import NODE_NAME_PREFIX, CliNode
-from avgen_ros2cli.api.messages import (
-    SetFieldError,
-    get_interface,
-    message_to_yaml,
-    new_message,
-    set_message_fields,
-)
+from avgen_ros2cli.api.messages import SetFieldError, message_to_yaml, new_message, set_message_fields
 from avgen_ros2cli.api.options import lookup_timeout
 
 CANCEL_TIMEOUT = 10.0  # the most a Ctrl-C waits for the server to answer the cancel request
@@ -47,10 +42,21 @@ def status_name(status: int) -> str:
 
 
 def get_action(identifier: str) -> Any:
-    """The action class of ``pkg/action/Name`` (or ``pkg/Name``)."""
-    return get_interface(
-        identifier, "action", lambda cls: all(hasattr(cls, part) for part in ("Goal", "Result", "Feedback", "Impl"))
-    )
+    """The action class of ``pkg/action/Name`` (or ``pkg/Name``).
+
+    Raises ValueError, ModuleNotFoundError or AttributeError for names that are malformed, name
+    no interface package, or no action in it, as rosidl_runtime_py's ``get_action`` does.
+    """
+    parts = identifier.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "action", parts[1]]
+    if len(parts) != 3 or not all(parts) or parts[1] != "action":
+        raise ValueError(f"Expected the full name of an action, got '{identifier}'")
+    module = importlib.import_module(f"{parts[0]}.{parts[1]}")
+    cls = getattr(module, parts[2])
+    if not all(hasattr(cls, part) for part in ("Goal", "Result", "Feedback", "Impl")):
+        raise AttributeError(f"'{identifier}' is not an action")
+    return cls
 
 
 # -- graph ------------------------------------------------------------------------------------

@@ -31,28 +31,22 @@ def _is_message_class(obj: Any) -> bool:
     return isinstance(obj, type) and hasattr(obj, "get_fields_and_field_types") and hasattr(obj, "SLOT_TYPES")
 
 
-def get_interface(identifier: str, kind: str, is_kind: Callable[[Any], bool]) -> Any:
-    """The interface class of ``pkg/<kind>/Name`` (or ``pkg/Name``), ``kind`` "msg" or "action".
+def get_message(identifier: str) -> type:
+    """The message class of ``pkg/msg/Name`` (or ``pkg/Name``).
 
     Raises ValueError, ModuleNotFoundError or AttributeError for names that are malformed, name
-    no interface package, or no interface of that kind in it, as rosidl_runtime_py's getters do.
+    no interface package, or no message in it, as rosidl_runtime_py's ``get_message`` does.
     """
-    what = {"msg": "a message", "action": "an action"}[kind]
     parts = identifier.split("/")
     if len(parts) == 2:
-        parts = [parts[0], kind, parts[1]]
-    if len(parts) != 3 or not all(parts) or parts[1] != kind:
-        raise ValueError(f"Expected the full name of {what}, got '{identifier}'")
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(parts) or parts[1] != "msg":
+        raise ValueError(f"Expected the full name of a message, got '{identifier}'")
     module = importlib.import_module(f"{parts[0]}.{parts[1]}")
     cls = getattr(module, parts[2])
-    if not is_kind(cls):
-        raise AttributeError(f"'{identifier}' is not {what}")
+    if not _is_message_class(cls):
+        raise AttributeError(f"'{identifier}' is not a message")
     return cls
-
-
-def get_message(identifier: str) -> type:
-    """The message class of ``pkg/msg/Name`` (or ``pkg/Name``)."""
-    return get_interface(identifier, "msg", _is_message_class)
 
 
 def slot_types(msg: Any) -> OrderedDict[str, Any]:
