@@ -13,7 +13,7 @@ from avgen_policy.waypoint_env import LowLevelEnv, WaypointEnv, WaypointEnvConfi
 from avgen_sim import sounds
 from avgen_sim.audio import AudioRenderer
 from avgen_sim.env import RewardConfig
-from avgen_sim.episodes import Episode, EpisodeSampler, scene_ids
+from avgen_sim.episodes import Episode, EpisodeSampler, extra_train_home_ids, scene_ids
 from avgen_sim.navgraph import NavGraphConfig
 from avgen_sim.sounds import SoundBank
 from avgen_sim.world import SceneLibrary
@@ -51,7 +51,7 @@ def waypoint_env_config(config: AgentConfig) -> WaypointEnvConfig:
 
 
 def training_sampler(config: AgentConfig, library: SceneLibrary, seed: int) -> EpisodeSampler:
-    ids = scene_ids(config.env.scene_split)[: config.env.num_scenes]
+    ids = scene_ids(config.env.scene_split)[: config.env.num_scenes] + extra_train_home_ids(config.env.extra_homes)
     return EpisodeSampler(
         library,
         ids,

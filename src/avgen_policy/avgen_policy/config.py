@@ -28,6 +28,9 @@ PRESETS = ("paper", "cpu")
 class EnvSetup:
     scene_split: str = "train"
     num_scenes: int = 59  # the first N scenes of the split
+    # Generated homes added to the train split's for training only (seeds from 10,000 up, never a val or
+    # test home); 0 keeps the thesis' 59. A cpu-budget departure: see docs/presets.md.
+    extra_homes: int = 0
     grid_size: float = 1.0
     onset_mode: Literal["steady", "soundspaces"] = "steady"
     max_steps: int = 500
@@ -45,6 +48,10 @@ class EnvSetup:
     depth_cache: int = 32768
 
     def __post_init__(self) -> None:
+        if self.extra_homes < 0:
+            raise ValueError(f"extra_homes must be at least 0, got {self.extra_homes}")
+        if self.extra_homes and self.scene_split != "train":
+            raise ValueError(f"extra_homes adds training homes: it needs scene_split train, not {self.scene_split!r}")
         if self.min_geodesic < 0:
             raise ValueError(f"min_geodesic must be at least 0, got {self.min_geodesic}")
         if 0 < self.max_geodesic <= self.min_geodesic:

@@ -88,6 +88,9 @@ class _Episode:
     clip_spectrum: np.ndarray | None = None
 
 
+MODEL_CACHE = 96  # scenes whose acoustic model is kept (every training home of the thesis' 59 fits)
+
+
 class AudioRenderer:
     """Audio provider of the environments: ``begin_episode`` sets the source and sound of an env,
     ``render`` returns (E, 2, samples) audio for listeners at given poses."""
@@ -110,7 +113,9 @@ class AudioRenderer:
         self.onset_mode = onset_mode
         self.sample_rate = self.config.sample_rate
         self.samples_per_step = int(round(seconds_per_step * self.sample_rate))
-        self._models: dict[str, BRIRModel] = {}
+        # Acoustic models of the scenes heard last (a portal grid and source fields each, 2-6 MB):
+        # bounded, since training on generated homes meets a new scene in almost every episode.
+        self._models: OrderedDict[str, BRIRModel] = OrderedDict()
         # One LRU over all scenes (memory is bounded whatever the number of scenes): BRIR and its
         # folded spectrum, 128 KB + 128 KB each at 16 kHz.
         self._brirs: OrderedDict[tuple, tuple[BRIR, np.ndarray | None]] = OrderedDict()
@@ -123,9 +128,14 @@ class AudioRenderer:
 
     def model(self, entry: SceneEntry) -> BRIRModel:
         sid = entry.scene.scene_id
-        if sid not in self._models:
-            self._models[sid] = BRIRModel(entry.scene, self.config, cache_size=0)  # cached here, globally
-        return self._models[sid]
+        model = self._models.get(sid)
+        if model is None:
+            model = self._models[sid] = BRIRModel(entry.scene, self.config, cache_size=0)  # cached here, globally
+            if len(self._models) > MODEL_CACHE:
+                self._models.popitem(last=False)
+        else:
+            self._models.move_to_end(sid)
+        return model
 
     def _entry(self, entry: SceneEntry, source_xy, listener_xy, yaw: float) -> list:
         key = (

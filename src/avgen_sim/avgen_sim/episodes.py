@@ -40,6 +40,9 @@ MAX_STEPS = 500
 SIGHT_BAND = (1.25, 1.5)  # camera height .. source height: what blocks the line of sight
 
 SCENE_SEEDS = {"train": list(range(0, 59)), "val": list(range(59, 69)), "test": list(range(69, 80))}
+# More training homes from the same generator (``env.extra_homes``): seeds from here up, far from every
+# split's, so no val or test home can be among them.
+EXTRA_TRAIN_SEED = 10_000
 EPISODE_SPLITS = {  # split -> (scene split, sound split, number of episodes)
     "val_unheard": ("val", "val", 500),
     "test_unheard": ("test", "test", 1000),
@@ -51,6 +54,18 @@ def scene_ids(split: str) -> list[str]:
     if split not in SCENE_SEEDS:
         raise EpisodeError(f"unknown scene split '{split}' (train, val or test)")
     return [home_id(s) for s in SCENE_SEEDS[split]]
+
+
+def extra_train_home_ids(count: int) -> list[str]:
+    """``count`` generated homes beyond the 59 of the train split (a training-only departure from
+    the thesis' fixed scene set: the generator's homes are free, and more of them is what keeps a
+    CPU run from memorising its few layouts)."""
+    if count < 0:
+        raise EpisodeError(f"the number of extra training homes must be at least 0, got {count}")
+    held_out = set(SCENE_SEEDS["val"]) | set(SCENE_SEEDS["test"])
+    seeds = range(EXTRA_TRAIN_SEED, EXTRA_TRAIN_SEED + count)
+    assert not held_out.intersection(seeds)
+    return [home_id(s) for s in seeds]
 
 
 @dataclass(frozen=True)
