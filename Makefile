@@ -6,10 +6,10 @@ RUN := tools/run
 TEST_WORKERS ?= 2
 PYTEST := $(RUN) python -m pytest $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
 
-.PHONY: help setup build test test-slow demo benchmark lint format clean
+.PHONY: help setup build test test-slow test-faults demo benchmark lint format clean
 
 help: ## list the targets
-	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-11s %s\n", $$1, $$2}'
 
 setup: ## create .venv, install pinned requirements, fix ROS CMake paths, colcon build
 	@tools/setup.sh
@@ -28,6 +28,9 @@ test: lint ## lint + the whole fast pytest suite against the built workspace, on
 
 test-slow: setup ## the slow tests only (long training and benchmark checks)
 	@$(PYTEST) --run-slow -m slow
+
+test-faults: setup ## the long fault-injection tests only (marked faults: SIGKILLed training runs and nodes, resumed)
+	@$(PYTEST) --run-faults -m faults
 
 demo: setup ## the ROS node graph (lifecycle nodes, FindSound goals) on 5 test episodes with unheard sounds (shipped av_gen); pictures in runs/demo
 	@$(RUN) ros2 run avgen_bringup stack --episodes 5 --split test_unheard --checkpoint av_gen --out runs/demo

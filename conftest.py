@@ -6,7 +6,9 @@
 - The header names the machine (CPU, cores, NumPy / torch and their BLAS), so that a failure on
   a new machine is read against it.
 - Slow tests (training, long benchmarks) are marked ``slow`` and skipped unless ``--run-slow``
-  (``make test-slow``) asks for them.
+  (``make test-slow``) asks for them; the long fault-injection runs (SIGKILLed training runs and
+  nodes) are marked ``faults`` and skipped unless ``--run-faults`` (``make test-faults``). Their
+  quick variants are unmarked and run in ``make test``.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ _isolate_ros()
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--run-slow", action="store_true", help="also run tests marked slow")
+    parser.addoption("--run-faults", action="store_true", help="also run tests marked faults (fault injection)")
 
 
 # The longest files of ``make test`` (the smoke training is about a third of the whole): they start
@@ -59,12 +62,13 @@ LONGEST_FIRST = (
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
-    if config.getoption("--run-slow"):
-        return
-    skip = pytest.mark.skip(reason="slow: run with --run-slow (make test-slow)")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+    for marker, option, target in (("slow", "--run-slow", "test-slow"), ("faults", "--run-faults", "test-faults")):
+        if config.getoption(option):
+            continue
+        skip = pytest.mark.skip(reason=f"{marker}: run with {option} (make {target})")
+        for item in items:
+            if marker in item.keywords:
+                item.add_marker(skip)
 
 
 def pytest_report_header(config: pytest.Config) -> list[str]:
