@@ -24,7 +24,7 @@ format: setup ## apply ruff's formatter and safe fixes
 	@$(RUN) ruff check --fix --quiet . ; $(RUN) ruff format --quiet .
 
 test: lint ## lint + the whole fast pytest suite against the built workspace, on TEST_WORKERS (2) workers
-	@$(PYTEST)
+	@$(PYTEST) --durations=15
 
 test-slow: setup ## the slow tests only (long training and benchmark checks)
 	@$(PYTEST) --run-slow -m slow

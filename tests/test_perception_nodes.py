@@ -155,6 +155,9 @@ def test_bad_sensor_input_is_warned_about_and_dropped(recorded, tmp_path):
             graph.send(2.0, depth, jumped, audio)  # an odometry jump: a new map
             if graph.probe.spin_until(lambda: 2.0 in graph.grids, 5.0):
                 break
+        # The warning is read while the node runs: its log may lose its last lines if the node is
+        # killed at close on a loaded machine.
+        assert graph.probe.spin_until(lambda: "odometry jumped" in graph.occ.log(), 10.0), graph.occ.log()
         fresh = OccupancyMap()
         fresh.update(depth, jumped)
         assert np.array_equal(convert.msg_to_occupancy(graph.grids[2.0]), fresh.to_grid_values())
