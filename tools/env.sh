@@ -37,6 +37,14 @@ export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
 export ROS_DISTRO="${ROS_DISTRO:-jazzy}"
 export ROS_VERSION=2
 export ROS_PYTHON_VERSION=3
+# Discovery stays on this machine unless the user opens it on purpose: these wheels' Fast DDS has
+# no DDS security, so anyone on the subnet with the same ROS_DOMAIN_ID could publish /avgen/action
+# or call the reset service. Open it with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (README: "Who can
+# talk to the graph").
+# ROS_LOCALHOST_ONLY (the deprecated switch) set either way is the user's choice too.
+if [ -z "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" ] && [ -z "${ROS_LOCALHOST_ONLY:-}" ]; then
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+fi
 # The workspace's own `ros2` command and its helper modules. Appended, never prepended: a real
 # ros2cli anywhere on PATH always wins.
 _avgen_prepend PYTHONPATH "$_avgen_root/tools"

@@ -1,6 +1,7 @@
 """``ros2 run avgen_bringup doctor``: check that this machine can run the AV-GeN stack.
 
-Each check says what it looked at and, when it fails, what to do. Exit code 0 when all pass.
+Each check says what it looked at and, when it fails, what to do. Exit code 0 when all pass
+(a WARN passes: it says what is exposed, such as a discovery range open to the subnet).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ class Check:
     ok: bool
     detail: str
     hint: str = ""
+    warn: bool = False  # passes, but the user should know (printed as WARN)
 
 
 def check_python() -> Check:
@@ -102,7 +104,37 @@ def check_dds(timeout_s: float = 10.0) -> Check:
     return Check("dds", True, f"loopback message delivered (domain {domain}, {rmw})")
 
 
-CHECKS: tuple[Callable[[], Check], ...] = (check_python, check_rclpy, check_workspace, check_interfaces, check_dds)
+def check_discovery() -> Check:
+    """Who can reach this machine's graph: these wheels' Fast DDS is built without DDS security,
+    so an open discovery range lets any host on the network publish commands."""
+    range_ = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").upper()
+    localhost_only = os.environ.get("ROS_LOCALHOST_ONLY", "")
+    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+    if range_ == "OFF":
+        return Check("discovery", True, "ROS_AUTOMATIC_DISCOVERY_RANGE=OFF: no automatic discovery")
+    if range_ == "LOCALHOST" or (not range_ and localhost_only == "1"):
+        return Check("discovery", True, "limited to this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)")
+    setting = f"ROS_AUTOMATIC_DISCOVERY_RANGE={range_}" if range_ else "ROS_AUTOMATIC_DISCOVERY_RANGE unset"
+    peers = os.environ.get("ROS_STATIC_PEERS", "")
+    return Check(
+        "discovery",
+        True,
+        f"open to the subnet without DDS security ({setting}{', ROS_STATIC_PEERS=' + peers if peers else ''}): "
+        f"any host there on ROS_DOMAIN_ID {domain} can publish /avgen/action and call the reset service",
+        "unless that is meant (a robot and a laptop), 'source ./activate' or export "
+        "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (README: Who can talk to the graph)",
+        warn=True,
+    )
+
+
+CHECKS: tuple[Callable[[], Check], ...] = (
+    check_python,
+    check_rclpy,
+    check_workspace,
+    check_interfaces,
+    check_discovery,
+    check_dds,
+)
 
 
 def run_checks() -> list[Check]:
@@ -124,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps([asdict(r) for r in results], indent=2))
     else:
         for r in results:
-            print(f"{'OK  ' if r.ok else 'FAIL'} {r.name:<11} {r.detail}")
+            print(f"{('WARN' if r.warn else 'OK  ') if r.ok else 'FAIL'} {r.name:<11} {r.detail}")
             if r.hint:
                 print(f"     {'':<11} -> {r.hint}")
     return 0 if all(r.ok for r in results) else 1
