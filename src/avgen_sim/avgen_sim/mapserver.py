@@ -29,6 +29,7 @@ from avgen_sim.scene import WALL, Scene
 
 FREE, OCCUPIED, UNKNOWN = 0, 100, -1
 MODES = ("trinary", "scale", "raw")
+MIN_RESOLUTION, MAX_RESOLUTION = 1e-3, 10.0  # m per cell: 1 mm (a scanned floor plan) to 10 m
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,12 @@ def read_map_yaml(path: str | Path) -> MapMetadata:
     resolution = get("resolution", float)
     if not resolution > 0:
         raise SceneError(in_file(path, f"resolution must be positive, not {resolution}"))
+    if not MIN_RESOLUTION <= resolution <= MAX_RESOLUTION:  # inf, 1e9, 1e-12: no floor plan is drawn so
+        raise SceneError(
+            in_file(
+                path, f"resolution {resolution} m per cell is absurd (expected {MIN_RESOLUTION} to {MAX_RESOLUTION} m)"
+            )
+        )
     origin = doc.get("origin")
     if "origin" not in doc:
         raise SceneError(in_file(path, "missing required key 'origin'"))
@@ -91,6 +98,8 @@ def read_map_yaml(path: str | Path) -> MapMetadata:
         origin = tuple(float(v) for v in origin)
     except (TypeError, ValueError):
         raise SceneError(in_file(path, f"origin must be three numbers, not {origin!r}")) from None
+    if not all(math.isfinite(v) for v in origin):
+        raise SceneError(in_file(path, f"origin must be three finite numbers, not {list(origin)}"))
     occupied = get("occupied_thresh", float)
     free = get("free_thresh", float)
     if not 0.0 <= free < occupied <= 1.0:
@@ -111,6 +120,8 @@ def read_occupancy(meta: MapMetadata) -> np.ndarray:
     whose header claims more than MAX_MAP_PIXELS is refused before it is decoded."""
     from PIL import Image, UnidentifiedImageError
 
+    if meta.image.is_dir():
+        raise SceneError(in_file(meta.image, "map image is a folder, not a file"))
     try:
         with Image.open(meta.image) as img:
             w, h = img.size
