@@ -27,6 +27,7 @@ from avgen_sim.errors import SoundError
 
 SPEED_OF_SOUND = 343.0
 FRAC_TAPS = 16  # windowed-sinc fractional delay kernel length
+MAX_SOFA_VALUES = 50_000_000  # HRIR values read from a SOFA file (400 MB as float64); real sets hold a few M
 
 
 @functools.lru_cache(maxsize=16)
@@ -147,17 +148,38 @@ class SofaHRTF:
                     f"{path}: SOFA convention '{conv or 'none'}' is not supported (need SimpleFreeFieldHRIR)"
                 )
             try:
+                shape = f["Data.IR"].shape  # checked before reading: a file may declare gigabytes
+                if shape is None or len(shape) != 3 or shape[1] != 2 or shape[0] < 1 or shape[2] < 1:
+                    raise SoundError(f"{path}: Data.IR must be (measurements, 2 receivers, samples), got {shape}")
+                if int(np.prod(shape)) > MAX_SOFA_VALUES:
+                    raise SoundError(
+                        f"{path}: Data.IR is {shape[0]} x {shape[1]} x {shape[2]}, more than the "
+                        f"{MAX_SOFA_VALUES // 1_000_000} M values an HRIR set needs"
+                    )
                 ir = np.asarray(f["Data.IR"], dtype=np.float64)  # (M, R, N)
                 rate = float(np.asarray(f["Data.SamplingRate"]).ravel()[0])
                 pos = np.asarray(f["SourcePosition"], dtype=np.float64)  # (M, 3)
                 pos_type = f["SourcePosition"].attrs.get("Type", b"spherical")
             except KeyError as exc:
                 raise SoundError(f"{path}: SOFA file lacks {exc}") from None
+            except (OSError, TypeError, ValueError, IndexError, AttributeError) as exc:
+                raise SoundError(f"{path}: SOFA file is damaged ({str(exc).splitlines()[0][:160]})") from None
         pos_type = pos_type.decode() if isinstance(pos_type, bytes) else str(pos_type)
-        if ir.ndim != 3 or ir.shape[1] != 2:
-            raise SoundError(f"{path}: Data.IR must be (measurements, 2 receivers, samples), got {ir.shape}")
+        if not np.isfinite(ir).all():
+            raise SoundError(f"{path}: Data.IR has NaN or Inf values")
+        if not np.abs(ir).max() > 0:
+            raise SoundError(f"{path}: Data.IR is silent (all zeros)")
+        if not (np.isfinite(rate) and 1000 <= rate <= 384000):
+            raise SoundError(f"{path}: sampling rate {rate} Hz is outside 1000..384000 Hz")
+        if pos.ndim != 2 or pos.shape != (ir.shape[0], 3) or not np.isfinite(pos).all():
+            raise SoundError(
+                f"{path}: SourcePosition must be {ir.shape[0]} finite (measurement) x 3 values, got {pos.shape}"
+            )
         if pos_type == "cartesian":
-            dirs = pos / np.linalg.norm(pos, axis=1, keepdims=True)
+            norm = np.linalg.norm(pos, axis=1, keepdims=True)
+            if not (norm > 0).all():
+                raise SoundError(f"{path}: SourcePosition has a cartesian position at the origin (no direction)")
+            dirs = pos / norm
         else:  # azimuth (deg, CCW from front), elevation (deg), distance
             az, el = np.deg2rad(pos[:, 0]), np.deg2rad(pos[:, 1])
             dirs = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])

@@ -487,19 +487,41 @@ class SoundBank:
 
 
 # -- files ----------------------------------------------------------------------------------------
+MAX_SOUND_SECONDS = 300.0  # a source sound is looped: minutes are plenty, and a 10-hour file is refused unread
+MAX_SOUND_SAMPLES = int(MAX_SOUND_SECONDS * 48000 * 2)  # 5 min of 48 kHz stereo: 230 MB as float64, at most
+SOUND_RATES = (1000, 384000)  # Hz: what recorders write; outside, resampling is absurd
+
+
 def read_audio(path: str | Path, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
-    """Mono float32 at ``sample_rate``, normalised; SoundError naming the file if unusable."""
+    """Mono float32 at ``sample_rate``, normalised; SoundError naming the file if unusable. The
+    header is checked (length, rate, channels) before any sample is read, so memory stays bounded."""
     import soundfile
 
     path = Path(path)
+
+    def first_line(exc: Exception) -> str:
+        return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
     try:
-        data, rate = soundfile.read(str(path), dtype="float64", always_2d=True)
+        info = soundfile.info(str(path))
+        rate, frames, channels = int(info.samplerate), int(info.frames), int(info.channels)
+        if not SOUND_RATES[0] <= rate <= SOUND_RATES[1]:
+            raise SoundError(f"{path}: sample rate {rate} Hz is outside {SOUND_RATES[0]}..{SOUND_RATES[1]} Hz")
+        if frames / rate > MAX_SOUND_SECONDS or frames * channels > MAX_SOUND_SAMPLES:
+            raise SoundError(
+                f"{path}: audio file is too long ({frames / rate:.0f} s, {channels} channel(s)); a source sound "
+                f"may last {MAX_SOUND_SECONDS:.0f} s at most: cut it"
+            )
+        data, rate = soundfile.read(str(path), dtype="float64", always_2d=True, frames=frames)
+    except SoundError:
+        raise
     except Exception as exc:  # soundfile raises LibsndfileError / RuntimeError / TypeError
-        raise SoundError(
-            f"{path}: cannot read audio ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
-        ) from None
+        raise SoundError(f"{path}: cannot read audio ({first_line(exc)})") from None
     if data.size == 0:
         raise SoundError(f"{path}: audio file is empty")
+    if not np.isfinite(data).all():
+        bad = int(np.count_nonzero(~np.isfinite(data)))
+        raise SoundError(f"{path}: audio file has {bad} NaN or Inf samples")
     mono = data.mean(axis=1)
     if rate != sample_rate:
         g = np.gcd(int(rate), int(sample_rate))
@@ -520,16 +542,19 @@ def load_sound_folder(folder: str | Path, sample_rate: int = SAMPLE_RATE) -> dic
     if not folder.is_dir():
         raise SoundError(f"{folder}: sound folder not found")
     clips: dict[str, np.ndarray] = {}
+    skipped: list[str] = []
     for path in sorted(p for p in folder.rglob("*") if p.suffix.lower() in AUDIO_EXTENSIONS and p.is_file()):
         try:
             clip = read_audio(path, sample_rate)
         except SoundError as exc:
             warnings.warn(f"skipping {exc}", stacklevel=2)
             log.warning("skipping %s", exc)
+            skipped.append(str(exc).removeprefix(f"{folder}/"))
             continue
         clips[str(path.relative_to(folder).with_suffix(""))] = clip
     if not clips:
-        raise SoundError(f"{folder}: no usable WAV / FLAC / OGG files in the sound folder")
+        why = f" ({'; '.join(skipped[:3])}{'; ...' if len(skipped) > 3 else ''})" if skipped else ""
+        raise SoundError(f"{folder}: no usable WAV / FLAC / OGG files in the sound folder{why}")
     return clips
 
 
