@@ -113,9 +113,12 @@ def load(spec: str | Path, expect_agent: str | None = None) -> tuple[dict, Agent
     path = resolve_model(str(spec))
     if not path.exists():
         raise CheckpointError(f"{path}: checkpoint not found")
+    if path.is_dir():
+        raise CheckpointError(f"{path}: a folder, not a checkpoint file")
+    _check_archive(path)
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, ValueError) as exc:
+    except (pickle.UnpicklingError, zipfile.BadZipFile, RuntimeError, EOFError, ValueError, OSError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CheckpointError(f"{path}: not a readable checkpoint ({first[:200]})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
@@ -130,7 +133,27 @@ def load(spec: str | Path, expect_agent: str | None = None) -> tuple[dict, Agent
         raise CheckpointError(f"{path}: its config is invalid ({exc})") from None
     if expect_agent is not None and config.agent != expect_agent:
         raise CheckpointError(f"{path}: an {config.agent} checkpoint, but an {expect_agent} one is needed")
+    model = data.get("model")
+    if not isinstance(model, dict) or not all(isinstance(v, torch.Tensor) for v in model.values()):
+        raise CheckpointError(f"{path}: has no model weights (a 'model' mapping of tensors)")
+    bad = next((k for k, v in model.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
+    if bad is not None:
+        raise CheckpointError(f"{path}: weight {bad} has NaN or Inf values (damaged or tampered)")
     return data, config
+
+
+def _check_archive(path: Path) -> None:
+    """A checkpoint is a zip archive (torch.save): every member's CRC must match, which torch.load
+    itself does not check - bytes changed inside a tensor would load silently. Reads in blocks."""
+    if not zipfile.is_zipfile(path):
+        return  # torch.load says what it is not
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as exc:
+        raise CheckpointError(f"{path}: not a readable checkpoint ({str(exc).splitlines()[0][:200]})") from None
+    if bad is not None:
+        raise CheckpointError(f"{path}: damaged or tampered ({bad} does not match its checksum)")
 
 
 def load_policy(spec: str | Path, expect_agent: str | None = None, device: str = "cpu"):
