@@ -111,7 +111,13 @@ def read_bag(path: Path, topics: dict[str, str]) -> Recording:
         conns = [c for c in reader.connections if c.id in wanted]
         for conn, received, data in reader.messages(conns):
             key = wanted[conn.id]
-            msg = deserialize_message(bytes(data), CLASSES[key])
+            try:
+                msg = deserialize_message(bytes(data), CLASSES[key])
+            except Exception as exc:  # rclpy raises a bare RuntimeError / ValueError / TypeError for bad CDR
+                raise ReplayError(
+                    f"bag '{path}': a {conn.topic} message cannot be decoded as {TYPES[key]} "
+                    f"({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__})"
+                ) from None
             stamp = convert.seconds(msg.header.stamp)
             if key == "episode":
                 rec.episodes.append((stamp, msg.episode_id))

@@ -9,9 +9,9 @@ a line of 80 ``=`` and ``MSG: pkg/Type``), so MCAP readers without the types ins
 Crash safety. A recorder killed with SIGKILL cannot write MCAP's summary and footer. The writer
 therefore closes a chunk and flushes the file every ``flush()`` (and rewrites ``metadata.yaml``
 atomically), so a killed recording keeps every message up to its last flush. Such a file cannot
-be opened by readers that need the footer (``rosbags``); :func:`open_bag` reads it by scanning
-its records up to the last complete one, and :func:`reindex` rewrites it as a complete MCAP file
-and rebuilds ``metadata.yaml``.
+be opened by readers that need the footer (``rosbags``); :class:`Bag` reads it with the ``mcap``
+library's stream reader up to its last complete record (:func:`scan_mcap`), and :func:`reindex`
+rewrites it as a complete MCAP file and rebuilds ``metadata.yaml``.
 """
 
 from __future__ import annotations
@@ -291,87 +291,65 @@ class McapScan:
     problem: str = ""  # why the scan stopped early
 
 
-def _string(buf: memoryview, pos: int) -> tuple[str, int]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    return bytes(buf[pos + 4 : pos + 4 + n]).decode(), pos + 4 + n
+MAX_CHUNK_BYTES = 1 << 30  # a chunk's decompressed size; rosbags and rosbag2 write chunks of about 1 MB
 
 
-def _string_map(buf: memoryview, pos: int) -> dict[str, str]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    end, pos, out = pos + 4 + n, pos + 4, {}
-    while pos < end:
-        key, pos = _string(buf, pos)
-        out[key], pos = _string(buf, pos)
-    return out
+def _add_record(scan: McapScan, record: object) -> None:
+    from mcap.records import Channel, Message, Schema
 
-
-def _decompress(data: bytes, compression: str, size: int, crc: int) -> bytes:
-    from rosbags.rosbag2.storage_mcap import decompress  # the pinned rosbags' chunk decoder (lz4 / zstd)
-
-    return decompress(data, compression, size, crc)
-
-
-def _mcap_records(scan: McapScan, buf: memoryview, in_chunk: bool) -> None:
-    pos, end = 0, len(buf)
-    while pos + 9 <= end:
-        op = buf[pos]
-        (length,) = struct.unpack_from("<Q", buf, pos + 1)
-        body = buf[pos + 9 : pos + 9 + length]
-        pos += 9 + length
-        if op == 0x03:
-            (sid,) = struct.unpack_from("<H", body, 0)
-            name, p = _string(body, 2)
-            encoding, p = _string(body, p)
-            (n,) = struct.unpack_from("<I", body, p)
-            scan.schemas[sid] = (name, encoding, bytes(body[p + 4 : p + 4 + n]).decode())
-        elif op == 0x04:
-            cid, sid = struct.unpack_from("<HH", body, 0)
-            topic, p = _string(body, 4)
-            encoding, p = _string(body, p)
-            scan.channels[cid] = (topic, sid, encoding, _string_map(body, p))
-        elif op == 0x05:
-            cid, _seq, log_time, _pub = struct.unpack_from("<HIQQ", body, 0)
-            scan.messages.append((log_time, cid, bytes(body[22:])))
-        elif op == 0x06 and not in_chunk:
-            _start, _stop, size, crc = struct.unpack_from("<QQQI", body, 0)
-            compression, p = _string(body, 28)
-            (n,) = struct.unpack_from("<Q", body, p)
-            raw = _decompress(bytes(body[p + 8 : p + 8 + n]), compression, size, crc)
-            _mcap_records(scan, memoryview(raw), True)
+    if isinstance(record, Schema):
+        scan.schemas[record.id] = (record.name, record.encoding, record.data.decode())
+    elif isinstance(record, Channel):
+        scan.channels[record.id] = (record.topic, record.schema_id, record.message_encoding, dict(record.metadata))
+    elif isinstance(record, Message):
+        scan.messages.append((record.log_time, record.channel_id, bytes(record.data)))
 
 
 def scan_mcap(path: Path) -> McapScan:
-    """Read an MCAP file record by record, stopping at the first incomplete one (a killed writer)."""
+    """Read an MCAP file record by record with the ``mcap`` library's stream reader (no summary or
+    index needed), stopping at the first incomplete or damaged record: a killed writer, a lost block.
+    Memory stays bounded: no record may claim more than the file holds, no chunk more than
+    MAX_CHUNK_BYTES decompressed, and chunk CRCs are checked."""
+    from mcap.exceptions import EndOfFile, McapError
+    from mcap.records import Chunk, DataEnd, Footer
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
     scan = McapScan()
+    size = path.stat().st_size
     with path.open("rb") as f:
         magic = f.read(8)
         if len(magic) < 8 or magic != MCAP_MAGIC:
             raise BagError(f"{path} is not an MCAP file ({'empty or truncated' if len(magic) < 8 else 'bad magic'})")
-        while True:
-            at = f.tell()
-            head = f.read(9)
-            if not head:
+        f.seek(0)
+        reader = StreamReader(f, emit_chunks=True, validate_crcs=True, record_size_limit=size)
+        done = 8  # bytes of complete records
+        try:
+            for record in reader.records:
+                if isinstance(record, Chunk):
+                    if record.uncompressed_size > MAX_CHUNK_BYTES:
+                        scan.problem = f"a chunk at byte {done} claims {record.uncompressed_size} bytes"
+                        break
+                    for inner in breakup_chunk(record, validate_crc=True):
+                        _add_record(scan, inner)
+                else:
+                    _add_record(scan, record)
+                done = f.tell()
+                if isinstance(record, (DataEnd, Footer)):  # the data section is complete
+                    scan.complete = True
+                    break
+        except (EndOfFile, struct.error) as exc:
+            if f.tell() < size:  # not at the end: a record's fields contradict its length
+                scan.problem = f"corrupt record at byte {done} ({exc or type(exc).__name__})"
+            elif done >= size:
                 scan.problem = "the file ends without MCAP's summary and footer"
-                break
-            if len(head) < 9:
-                scan.problem = f"the file ends inside a record header at byte {at}"
-                break
-            op = head[0]
-            (length,) = struct.unpack("<Q", head[1:])
-            body = f.read(length)
-            if len(body) < length:
-                scan.problem = f"the file ends inside a record at byte {at} ({len(body)} of {length} bytes)"
-                break
-            if op in (0x0F, 0x02):  # data end (or a footer right away): the data section is complete
-                scan.complete = True
-                break
-            if op == 0x01:
-                continue
-            try:
-                _mcap_records(scan, memoryview(head + body), False)
-            except (struct.error, UnicodeDecodeError, ReaderError, ValueError) as exc:
-                scan.problem = f"corrupt record at byte {at} ({exc})"
-                break
+            else:
+                scan.problem = f"the file ends inside a record at byte {done} ({size - done} of its bytes there)"
+        except (McapError, UnicodeDecodeError, ValueError, RuntimeError, OSError) as exc:
+            scan.problem = (
+                f"corrupt record at byte {done} ({str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__})"
+            )
+        except Exception as exc:  # zstandard.ZstdError, lz4's errors: a damaged chunk
+            scan.problem = f"corrupt chunk at byte {done} ({type(exc).__name__}: {str(exc)[:160]})"
     scan.messages.sort(key=lambda m: m[0])
     return scan
 
