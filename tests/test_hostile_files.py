@@ -677,9 +677,11 @@ def test_summary_line(request: pytest.FixtureRequest, tmp_path: Path) -> None:
     line = f"hostile files: {len(CASES)} refused cleanly: {refused}"
     print(line)
     reporter = request.config.pluginmanager.get_plugin("terminalreporter")
-    if reporter is not None:  # None on an xdist worker: there the line is in the test's output
-        reporter.write_line("")
-        reporter.write_line(line)
+    capture = request.config.pluginmanager.get_plugin("capturemanager")
+    if reporter is not None and capture is not None:  # none on an xdist worker: the line is in the output
+        with capture.global_and_fixture_disabled():
+            reporter.write_line("")
+            reporter.write_line(line)
     assert refused == len(CASES), line
 
 
