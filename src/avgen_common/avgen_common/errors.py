@@ -12,3 +12,9 @@ class AvgenError(Exception):
 def in_file(path: object, problem: str) -> str:
     """The message format every loader uses: ``<file>: <problem>``."""
     return f"{path}: {problem}"
+
+
+class MessageError(AvgenError, ValueError):
+    """A message (or service request) a node cannot use: wrong shape, encoding, range or values.
+    Nodes drop it with a rate-limited warning naming the reason. A ValueError too, so callers
+    that caught the conversions' ValueError keep working."""

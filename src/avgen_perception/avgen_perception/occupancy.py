@@ -63,6 +63,7 @@ from typing import Literal
 
 import numpy as np
 
+from avgen_common.errors import MessageError
 from avgen_perception.egocentric import egocentric_crop
 from avgen_sim import kernels
 from avgen_sim.depth import DepthCamera
@@ -392,14 +393,16 @@ class OccupancyMap:
     ) -> OccupancyMap:
         """The map an OccupancyGrid message describes (the inverse of :meth:`to_grid_values`)."""
         values = np.asarray(values)
+        if values.ndim != 2 or values.shape[0] != values.shape[1] or values.size == 0:
+            raise MessageError(f"occupancy grid must be square and not empty, got {values.shape}")
+        if not (np.isfinite(resolution) and resolution > 0):
+            raise MessageError(f"occupancy grid resolution is {resolution} m, expected a positive number")
         n = values.shape[0]
-        if values.ndim != 2 or values.shape[1] != n:
-            raise ValueError(f"occupancy grid must be square, got {values.shape}")
         base = config or OccupancyConfig()
         cfg = OccupancyConfig(**{**base.__dict__, "cell_size": float(resolution), "global_cells": int(n)})
         expected = cfg.origin
-        if abs(origin[0] - expected[0]) > 1e-6 or abs(origin[1] - expected[1]) > 1e-6:
-            raise ValueError(
+        if not (abs(origin[0] - expected[0]) <= 1e-6 and abs(origin[1] - expected[1]) <= 1e-6):  # NaN too
+            raise MessageError(
                 f"occupancy grid origin {tuple(origin)} is not centred on the odom origin (expected {expected})"
             )
         out = cls(cfg)

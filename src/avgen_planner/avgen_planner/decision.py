@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from avgen_common.errors import MessageError
 from avgen_perception.occupancy import OccupancyMap
 from avgen_planner.planner import STOP_INDEX, PlannerConfig, PlanStatus, WaypointPlanner
 
@@ -137,7 +138,7 @@ class DecisionLoop:
                 f"{self.pending.request_id if self.pending else 'nothing'})"
             )
         if not 0 <= int(index) < 81:
-            raise ValueError(f"waypoint index {index} is out of range 0..80")
+            raise MessageError(f"waypoint index {index} is out of range 0..80")
         request = self.pending
         self.pending = None
         self.planner.set_waypoint(int(index), tuple(request.pose))

@@ -116,7 +116,7 @@ class PolicyNode(LifecycleNode):
 
     def on_audio(self, msg: BinauralAudio) -> None:
         try:
-            audio = convert.msg_to_audio(msg, self.sample_rate)
+            audio = convert.msg_to_audio(msg, self.sample_rate, samples=self.sample_rate)  # one step: 1 s
         except ValueError as exc:
             self.warn(f"audio dropped: {exc}")
             return
@@ -140,18 +140,20 @@ class PolicyNode(LifecycleNode):
 
     def on_occupancy(self, msg: OccupancyGrid) -> None:
         # Most steps need no decision: keep the raw grid, build the map only when one is asked for.
-        if msg.info.width != msg.info.height or len(msg.data) != msg.info.width * msg.info.height:
-            self.warn(f"occupancy grid dropped: {msg.info.width} x {msg.info.height} cells, expected a square grid")
+        try:
+            values = convert.msg_to_occupancy(msg, square=True)
+        except ValueError as exc:
+            self.warn(f"occupancy grid dropped: {exc}")
             return
-        raw = (
-            convert.msg_to_occupancy(msg),
-            msg.info.resolution,
-            (msg.info.origin.position.x, msg.info.origin.position.y),
-        )
-        self._add("occupancy", msg.header.stamp, raw)
+        self._add("occupancy", msg.header.stamp, (values, msg.info.resolution, convert.grid_origin(msg)))
 
     def on_acoustic(self, msg: AcousticGrid) -> None:
-        self._add("acoustic", msg.header.stamp, (convert.msg_to_acoustic(msg), msg.info.resolution))
+        try:
+            values = convert.msg_to_acoustic(msg)
+        except ValueError as exc:
+            self.warn(f"acoustic map dropped: {exc}")
+            return
+        self._add("acoustic", msg.header.stamp, (values, msg.info.resolution))
 
     def on_request(self, msg: DecisionRequest) -> None:
         self.dispatch(self.sync.request(msg.request_id, convert.seconds(msg.header.stamp), msg))

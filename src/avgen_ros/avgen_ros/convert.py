@@ -1,7 +1,9 @@
 """Message <-> NumPy conversions (REP-103 / REP-105 / REP-118), one implementation for all nodes.
 
-Each ``from_msg`` function validates and raises ValueError with a sentence a user can act on;
-nodes turn it into a rate-limited warning and drop the message.
+Each ``msg_to_*`` function validates and raises :class:`~avgen_common.errors.MessageError` (an
+AvgenError and a ValueError) with a sentence a user can act on; nodes turn it into a rate-limited
+warning and drop the message. Whatever arrives on the wire - wrong lengths, encodings, NaN / Inf,
+huge arrays - is refused this way, never with another exception (tests/test_fuzz_messages.py).
 """
 
 from __future__ import annotations
@@ -17,10 +19,27 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import Marker
 
+from avgen_common.errors import MessageError
 from avgen_msgs.msg import AcousticGrid, BinauralAudio
+
+# Bounds on what a message may carry: far above any real sensor or map of this stack, low enough
+# that a malformed or hostile message cannot make a node allocate gigabytes.
+MAX_GRID_CELLS = 4096 * 4096  # an occupancy or acoustic grid (400 x 400 in this stack)
+MAX_AUDIO_SAMPLES = 60 * 48000  # per channel: a minute at 48 kHz (one step is 1 s at 16 kHz)
+MAX_AMPLITUDE = 1e4  # audio samples, in full scale (1.0): beyond it the intensity map overflows float32
+MAX_POSITION = 1e6  # m: odometry beyond 1000 km is a broken sensor, not a robot
+
+
+TIME_MIN, TIME_MAX = -(2**31), 2**31 - 1  # builtin_interfaces/Time.sec is an int32
 
 
 def stamp(seconds: float) -> Time:
+    """A Time of ``seconds``, clamped to the range of Time (a stamp far in the future that a
+    message carried, or its nanoseconds beyond one second, must not make the answer unsendable)."""
+    if not seconds < TIME_MAX + 1:  # NaN too
+        return Time(sec=TIME_MAX, nanosec=999_999_999)
+    if seconds < TIME_MIN:
+        return Time(sec=TIME_MIN, nanosec=0)
     sec = math.floor(seconds)
     return Time(sec=int(sec), nanosec=int(round((seconds - sec) * 1e9)) % 1_000_000_000)
 
@@ -55,16 +74,20 @@ def depth_to_msg(depth: np.ndarray, time: Time, frame_id: str) -> Image:
 def msg_to_depth(msg: Image, expected: tuple[int, int] | None = None) -> np.ndarray:
     """REP-118 depth image -> (H, W) float32 metres. 32FC1 as is; 16UC1 millimetres (0 -> NaN)."""
     if expected is not None and (msg.height, msg.width) != tuple(expected):
-        raise ValueError(f"depth image is {msg.width}x{msg.height}, expected {expected[1]}x{expected[0]}")
+        raise MessageError(f"depth image is {msg.width}x{msg.height}, expected {expected[1]}x{expected[0]}")
     if msg.encoding == "32FC1":
         dtype, scale = np.dtype("<f4" if not msg.is_bigendian else ">f4"), 1.0
     elif msg.encoding == "16UC1":
         dtype, scale = np.dtype("<u2" if not msg.is_bigendian else ">u2"), 1e-3
     else:
-        raise ValueError(f"depth encoding '{msg.encoding}' is not supported (32FC1 metres or 16UC1 millimetres)")
+        raise MessageError(f"depth encoding '{msg.encoding}' is not supported (32FC1 metres or 16UC1 millimetres)")
     row = msg.width * dtype.itemsize
-    if msg.step < row or len(msg.data) < msg.step * msg.height:
-        raise ValueError(
+    if msg.height * msg.width > MAX_GRID_CELLS or msg.height * msg.width == 0:
+        raise MessageError(f"depth image is {msg.width}x{msg.height}: empty or too large")
+    if msg.step < row:
+        raise MessageError(f"depth image step is {msg.step} bytes, shorter than a row of {msg.encoding} ({row} bytes)")
+    if len(msg.data) < msg.step * msg.height:
+        raise MessageError(
             f"depth image data is {len(msg.data)} bytes, expected {msg.step * msg.height} "
             f"(step {msg.step}, height {msg.height})"
         )
@@ -95,21 +118,29 @@ def audio_to_msg(audio: np.ndarray, sample_rate: int, time: Time, frame_id: str)
     return msg
 
 
-def msg_to_audio(msg: BinauralAudio, sample_rate: int | None = None) -> np.ndarray:
-    """BinauralAudio -> (2, N) float32; ValueError for the wrong channel count, rate or length."""
+def msg_to_audio(msg: BinauralAudio, sample_rate: int | None = None, samples: int | None = None) -> np.ndarray:
+    """BinauralAudio -> (2, N) float32; MessageError for the wrong channel count, rate or length
+    (``samples``: the N a consumer needs, e.g. one step's for the policy's spectrogram), an empty
+    or huge block, NaN or Inf samples."""
     if msg.channels != 2:
-        raise ValueError(f"audio has {msg.channels} channels, expected 2 (binaural: left, right)")
+        raise MessageError(f"audio has {msg.channels} channels, expected 2 (binaural: left, right)")
     if sample_rate is not None and msg.sample_rate != sample_rate:
-        raise ValueError(f"audio sample rate is {msg.sample_rate} Hz, expected {sample_rate} Hz")
+        raise MessageError(f"audio sample rate is {msg.sample_rate} Hz, expected {sample_rate} Hz")
+    if samples is not None and msg.samples_per_channel != samples:
+        raise MessageError(f"audio has {msg.samples_per_channel} samples per channel, expected {samples}")
+    if not 0 < msg.samples_per_channel <= MAX_AUDIO_SAMPLES:
+        raise MessageError(f"audio has {msg.samples_per_channel} samples per channel, expected 1..{MAX_AUDIO_SAMPLES}")
     data = np.asarray(msg.data, dtype=np.float32)
     if data.size != msg.channels * msg.samples_per_channel:
-        raise ValueError(
+        raise MessageError(
             f"audio has {data.size} samples, expected channels x samples_per_channel = "
             f"{msg.channels * msg.samples_per_channel}"
         )
     audio = data.reshape(msg.channels, msg.samples_per_channel)
     if not np.isfinite(audio).all():
-        raise ValueError("audio contains NaN or Inf samples")
+        raise MessageError("audio contains NaN or Inf samples")
+    if np.abs(audio).max() > MAX_AMPLITUDE:
+        raise MessageError(f"audio samples exceed {MAX_AMPLITUDE:g} x full scale: not a recording")
     return audio
 
 
@@ -126,7 +157,9 @@ def odom_to_pose(msg: Odometry) -> np.ndarray:
     p = msg.pose.pose
     pose = np.array([p.position.x, p.position.y, quaternion_yaw(p.orientation)])
     if not np.isfinite(pose).all():
-        raise ValueError("odometry pose contains NaN or Inf")
+        raise MessageError("odometry pose contains NaN or Inf")
+    if np.abs(pose[:2]).max() > MAX_POSITION:
+        raise MessageError(f"odometry position is more than {MAX_POSITION:.0e} m from the odom origin")
     return pose
 
 
@@ -135,7 +168,7 @@ def stamped_pose(msg: Odometry, warn: Callable[[str], None]) -> tuple[float, np.
     odometry handler of every node that fuses poses (a bad message must not stop the node)."""
     try:
         return seconds(msg.header.stamp), odom_to_pose(msg)
-    except ValueError as exc:
+    except MessageError as exc:
         warn(f"odometry dropped: {exc}")
         return None
 
@@ -156,8 +189,32 @@ def occupancy_to_msg(
     return msg
 
 
-def msg_to_occupancy(msg: OccupancyGrid) -> np.ndarray:
-    return np.asarray(msg.data, dtype=np.int8).reshape(msg.info.height, msg.info.width)
+def _check_grid(msg, what: str, square: bool) -> None:
+    w, h = msg.info.width, msg.info.height
+    if w * h > MAX_GRID_CELLS:
+        raise MessageError(f"{what} is {w} x {h} cells, more than {MAX_GRID_CELLS}")
+    if len(msg.data) != w * h:
+        raise MessageError(f"{what} has {len(msg.data)} cells, expected width x height = {w * h}")
+    if square and (w != h or w == 0):
+        raise MessageError(f"{what} is {w} x {h} cells, expected a square grid")
+    if not (math.isfinite(msg.info.resolution) and msg.info.resolution > 0):
+        raise MessageError(f"{what} resolution is {msg.info.resolution} m, expected a positive number")
+
+
+def msg_to_occupancy(msg: OccupancyGrid, square: bool = False) -> np.ndarray:
+    """OccupancyGrid -> int8 (height, width) [row = y, col = x]; MessageError for a size that is
+    not the data's (or not square, with ``square``), a bad resolution or values outside -1..100."""
+    _check_grid(msg, "occupancy grid", square)
+    values = np.frombuffer(msg.data, dtype=np.int8) if isinstance(msg.data, array.array) else np.asarray(msg.data)
+    values = values.astype(np.int8, copy=False).reshape(msg.info.height, msg.info.width)
+    if values.size and (values.min() < -1 or values.max() > 100):
+        raise MessageError("occupancy grid values must be -1 (unknown) or 0..100")
+    return values
+
+
+def grid_origin(msg) -> tuple[float, float]:
+    """(x, y) of a grid message's origin (the corner of cell (0, 0))."""
+    return (msg.info.origin.position.x, msg.info.origin.position.y)
 
 
 def acoustic_to_msg(
@@ -175,7 +232,17 @@ def acoustic_to_msg(
 
 
 def msg_to_acoustic(msg: AcousticGrid) -> np.ndarray:
-    return np.asarray(msg.data, dtype=np.float32).reshape(msg.info.height, msg.info.width)
+    """AcousticGrid -> float32 (n, n); MessageError unless square with an odd side (centred on the
+    odom origin, as the acoustic map), a positive resolution and intensities that are NaN
+    (never visited) or finite and at least 0."""
+    _check_grid(msg, "acoustic grid", square=True)
+    if msg.info.width % 2 == 0:
+        raise MessageError(f"acoustic grid is {msg.info.width} cells wide, expected an odd side")
+    values = np.asarray(msg.data, dtype=np.float32).reshape(msg.info.height, msg.info.width)
+    known = values[~np.isnan(values)]
+    if not (np.isfinite(known).all() and (known >= 0).all()):
+        raise MessageError("acoustic grid intensities must be NaN (never visited) or finite and at least 0")
+    return values
 
 
 def path_msg(points, time: Time, frame_id: str) -> Path:

@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import array
 import os
+import re
 import sys
+import time
 from collections.abc import Callable
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
@@ -50,30 +53,61 @@ def run(make_node: Callable[..., Node], argv: list[str] | None = None, doc: str 
     return 0
 
 
+_VALUES = re.compile(
+    r"'[^']*'|-?(?:(?<![A-Za-z])|(?<=\dx))\d+(?:\.\d+)?(?:e[-+]?\d+)?|\bnan\b|-?\binf\b", re.IGNORECASE
+)
+
+
+def warning_cause(text: str) -> str:
+    """A warning's cause: its text with the values (numbers, quoted strings) taken out, so that
+    "depth image is 64x64" and "depth image is 65x64" are one cause, not one line each."""
+    return _VALUES.sub("#", text)
+
+
 class RateLimitedWarnings:
-    """Warn about bad input without flooding the log: each distinct message at most once per
-    ``period`` seconds, with a count of the repeats that were held back."""
+    """Warn about bad input without flooding the log: each cause (the text without its values,
+    :func:`warning_cause`) at most once per ``period`` seconds, with a count of the repeats that
+    were held back; :meth:`flush` reports the counts of causes that went quiet. At most
+    ``MAX_CAUSES`` causes are remembered (the oldest is forgotten first)."""
+
+    MAX_CAUSES = 256
 
     def __init__(self, node: Node, period: float = 5.0, count: Callable[[str], None] | None = None) -> None:
         self.logger = node.get_logger()
         self.period = period
         self.count = count  # told about every warning, held back or not (the node's diagnostics)
         self._last: dict[str, float] = {}
-        self._held: dict[str, int] = {}
+        self._held: dict[str, tuple[int, str]] = {}  # cause -> (repeats held back, the last text)
+        if hasattr(node, "create_timer"):
+            node.create_timer(period, self.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def __call__(self, text: str) -> None:
-        import time
-
         if self.count is not None:
             self.count(text)
         now = time.monotonic()
-        last = self._last.get(text)
+        cause = warning_cause(text)
+        last = self._last.get(cause)
         if last is not None and now - last < self.period:
-            self._held[text] = self._held.get(text, 0) + 1
+            self._held[cause] = (self._held.get(cause, (0, ""))[0] + 1, text)
             return
-        held = self._held.pop(text, 0)
-        self._last[text] = now
+        held = self._held.pop(cause, (0, ""))[0]
+        self._last.pop(cause, None)
+        self._last[cause] = now  # insertion order = age
+        while len(self._last) > self.MAX_CAUSES:
+            del self._last[next(iter(self._last))]
         self.logger.warning(text + (f" ({held} more since the last report)" if held else ""))
+
+    def flush(self) -> None:
+        """Report the held-back repeats of causes quiet for a whole period (called periodically),
+        so a burst's count is logged even when no further warning of its cause comes."""
+        now = time.monotonic()
+        for cause, (held, text) in list(self._held.items()):
+            if now - self._last.get(cause, now) >= self.period:
+                del self._held[cause]
+                self._last[cause] = now
+                self.logger.warning(f"{text} ({held} more since the last report)")
+        for cause in [c for c in self._held if c not in self._last]:  # forgotten: nothing to wait for
+            del self._held[cause]
 
 
 BUILT_IN_PARAMETERS = ("use_sim_time", "start_type_description_service")  # rclpy's own
