@@ -23,10 +23,15 @@ clock from its own executor, in every state: a manager that stops hearing an act
 its executor is stuck or its process gone (Nav2's bond). With ``autostart`` (the default) a node
 started on its own (``ros2 run``) configures and activates itself; the stack's lifecycle manager
 starts nodes with ``autostart:=false`` and drives the transitions itself.
+
+Test hook: with ``AVGEN_FAULTS`` set (avgen_ros.faults), :meth:`LifecycleNode.subscribe` drops,
+duplicates and delays a share of the incoming messages before their callbacks, and the node says
+so when it starts and prints the counts when it is destroyed.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 import traceback
 from collections.abc import Callable
@@ -42,7 +47,7 @@ from rclpy.lifecycle import Node as RclpyLifecycleNode
 
 from avgen_common.errors import AvgenError
 from avgen_msgs.msg import Heartbeat
-from avgen_ros import qos
+from avgen_ros import faults, qos
 from avgen_ros.health import NodeHealth
 from avgen_ros.node import RateLimitedWarnings
 
@@ -112,6 +117,15 @@ class LifecycleNode(RclpyLifecycleNode):
         )
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, qos.COMMAND)
         self.create_timer(diagnostics_period, self._report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._faults = faults.from_environment(name)  # the test hook; None unless AVGEN_FAULTS is set
+        self._delayed: list[tuple[float, Callable[[Any], None], Any]] = []  # (due, deliver, message)
+        if self._faults is not None:
+            f = self._faults
+            self.get_logger().warning(
+                f"{faults.ENV} (a test hook) is set: dropping {f.drop:g}, duplicating {f.dup:g} and delaying "
+                f"{f.delay:g} of the incoming messages by {f.delay_ms:g} ms (seed {f.seed})"
+            )
+            self.create_timer(0.01, self._deliver_delayed, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # -- hooks of the subclasses ------------------------------------------------------------------
     def configure(self) -> None:
@@ -148,9 +162,36 @@ class LifecycleNode(RclpyLifecycleNode):
             finally:
                 health.message(topic, time.perf_counter() - t0)
 
-        sub = self.create_subscription(msg_type, topic, timed, qos_profile)
+        sub = self.create_subscription(msg_type, topic, self._with_faults(timed), qos_profile)
         self._made.append((self.destroy_subscription, sub))
         return sub
+
+    def _with_faults(self, deliver: Callable[[Any], None]) -> Callable[[Any], None]:
+        """``deliver`` itself, or (AVGEN_FAULTS) one that drops, duplicates or delays messages."""
+        spec = self._faults
+        if spec is None:
+            return deliver
+
+        def faulty(msg) -> None:
+            fate = spec.fate()
+            if fate == faults.DROP:
+                return
+            if fate == faults.DELAY:
+                self._delayed.append((time.monotonic() + spec.delay_ms / 1000.0, deliver, msg))
+                return
+            deliver(msg)
+            if fate == faults.DUPLICATE:
+                deliver(msg)
+
+        return faulty
+
+    def _deliver_delayed(self) -> None:
+        now = time.monotonic()
+        due = [d for d in self._delayed if d[0] <= now]
+        if due:
+            self._delayed = [d for d in self._delayed if d[0] > now]
+            for _, deliver, msg in due:
+                deliver(msg)
 
     def timer(self, period: float, callback, steady: bool = True):
         """A timer of the activation (wall clock by default: the loop's timeouts are wall time)."""
@@ -200,6 +241,7 @@ class LifecycleNode(RclpyLifecycleNode):
         return FAILURE
 
     def _destroy_made(self) -> None:
+        self._delayed.clear()  # held back for subscriptions that are going away
         while self._made:
             destroy, entity = self._made.pop()
             destroy(entity)
@@ -259,6 +301,11 @@ class LifecycleNode(RclpyLifecycleNode):
         for trigger in (self.trigger_configure, self.trigger_activate):
             if trigger() != SUCCESS:
                 raise AvgenError(self._failure or f"{trigger.__name__.removeprefix('trigger_')} failed")
+
+    def destroy_node(self) -> None:
+        if self._faults is not None:  # on stderr: the context may be shut down already
+            print(f"{self.get_name()}: {faults.ENV}: {self._faults.summary()}", file=sys.stderr, flush=True)
+        super().destroy_node()
 
     # -- diagnostics ------------------------------------------------------------------------------
     def _report(self) -> None:
