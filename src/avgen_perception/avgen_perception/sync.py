@@ -30,12 +30,19 @@ class PoseBuffer:
     poses: list[np.ndarray] = field(default_factory=list)
 
     def push(self, t: float, pose: np.ndarray) -> bool:
-        """Add a pose; returns True if it jumped away from the previous one (or time went back)."""
+        """Add a pose; returns True if it jumped away from the previous one (or time went back).
+
+        A pose older than the newest but within the kept history, and near the pose kept nearest
+        to it in time, is a late message (delivered out of order), not time going back: it is
+        filed in order. Time going back before the kept history is a new run (a bag that
+        loops, a restarted sim)."""
         pose = np.asarray(pose, dtype=np.float64)
         jumped = False
         if self.stamps:
             if t < self.stamps[-1] - self.tolerance:
-                jumped = True  # time went backwards: a new run (bag loop, sim restart)
+                i = min(range(len(self.stamps)), key=lambda j: abs(self.stamps[j] - t))
+                late = t >= self.stamps[0] - self.tolerance
+                jumped = not late or np.hypot(*(pose[:2] - self.poses[i][:2])) > self.max_jump
             elif np.hypot(*(pose[:2] - self.poses[-1][:2])) > self.max_jump:
                 jumped = True
         if jumped:

@@ -53,6 +53,16 @@ def test_jumps_and_time_going_back_are_reported():
     assert poses.push(0.5, np.array([5.0, 0.0, 0.0]))  # time went backwards (a bag looped)
 
 
+def test_a_late_pose_within_the_history_is_filed_in_order_not_a_time_reset():
+    poses = PoseBuffer(max_jump=2.0)
+    for t in (0.0, 1.0, 3.0):
+        assert not poses.push(t, np.array([t * 0.25, 0.0, 0.0]))
+    assert not poses.push(2.0, np.array([0.5, 0.0, 0.0]))  # step 2's odometry delivered after step 3's
+    assert poses.stamps == [0.0, 1.0, 2.0, 3.0] and poses.lookup(2.0)[0] == 0.5
+    assert poses.push(1.5, np.array([9.0, 0.0, 0.0]))  # late but far from its neighbours: a jump
+    assert poses.stamps == [1.5]
+
+
 class AveragingMap:
     """A map that averages revisits, as the occupancy and acoustic maps do."""
 
