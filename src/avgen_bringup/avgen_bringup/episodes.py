@@ -126,9 +126,13 @@ class EpisodeClient:
             "".join(str(int(a)) for a in s.actions),
         )
 
-    def find_sound(self, split: str, index: int, timeout: float, tick=None) -> EpisodeResult:
+    def find_sound(
+        self, split: str, index: int, timeout: float, tick=None, lost: Callable[[], str] | None = None
+    ) -> EpisodeResult:
         """One benchmark episode as a FindSound goal of the navigator (the way a user commands the
-        stack); the action sequence comes from the episode's last status."""
+        stack); the action sequence comes from the episode's last status. ``lost()`` says why the
+        goal can no longer end ("" while it can): a navigator that died took the goal with it, and
+        its result would never come."""
         start = time.monotonic()
 
         def failed(why: str) -> EpisodeResult:
@@ -143,9 +147,18 @@ class EpisodeClient:
         if not self.spin_until(sent.done, 30.0, tick) or not sent.result().accepted:
             return failed("the FindSound goal was not accepted")
         result = sent.result().get_result_async()
-        if not self.spin_until(result.done, timeout + 30.0, tick):
+        why_lost = ""
+
+        def ended() -> bool:
+            nonlocal why_lost
+            why_lost = lost() if lost is not None else ""
+            return result.done() or bool(why_lost)
+
+        if not self.spin_until(ended, timeout + 30.0, tick):
             sent.result().cancel_goal_async()
             return failed(f"no FindSound result within {timeout + 30.0:.0f} s")
+        if not result.done():
+            return failed(why_lost)
         r = result.result().result
         if result.result().status not in (
             GoalStatus.STATUS_SUCCEEDED,

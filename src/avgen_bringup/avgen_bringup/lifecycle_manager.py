@@ -255,6 +255,11 @@ class ManagedGraph:
         self.events += restarts + own
         return restarts + own
 
+    def settled(self) -> bool:
+        """Whether every node's process runs and none waits to be re-activated (an episode sent
+        now finds the whole graph; one sent while a node restarts would fail for no reason)."""
+        return not self._down and all(self.supervisor.pid(n) is not None for n in self.manager.names)
+
     def stop(self) -> None:
         try:
             self.manager.shutdown()

@@ -11,8 +11,10 @@ current waypoint) at most every ``feedback_period`` seconds, and returns the res
 soft SPL, SNA, distance to goal, actions, collisions, reason): SUCCEEDED when the agent stopped at
 the sound, ABORTED when the episode failed (a wrong STOP, the step limit) or could not start. A
 cancel stops the episode (/avgen/stop_episode) and returns CANCELED with where it stood; so does a
-goal that runs longer than its ``timeout`` (or ``episode_timeout``), as ABORTED. One goal at a
-time: a second one is rejected while one runs.
+goal that runs longer than its ``timeout`` (or ``episode_timeout``), as ABORTED. A sim_node that
+restarts mid-episode (its heartbeat says unconfigured: its episode is gone) aborts the goal at
+once with the reason "sim_node restarted mid-episode: the episode was lost" instead of waiting
+for the timeout. One goal at a time: a second one is rejected while one runs.
 
 A lifecycle node: ``configure`` creates the service clients; ``activate`` starts the action
 server and the subscriptions; ``deactivate`` aborts a running goal. The bookkeeping is
@@ -25,19 +27,22 @@ import sys
 import time
 from collections.abc import Callable
 
+from lifecycle_msgs.msg import State
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
 from avgen_bringup.navigation import EpisodeTracker, Outcome
 from avgen_msgs.action import FindSound
-from avgen_msgs.msg import EpisodeStatus, Waypoint
+from avgen_msgs.msg import EpisodeStatus, Heartbeat, Waypoint
 from avgen_msgs.srv import ResetEpisode
 from avgen_ros import qos
-from avgen_ros.lifecycle import LifecycleNode, descriptor
+from avgen_ros.lifecycle import HEARTBEAT_TOPIC, LifecycleNode, descriptor
 from avgen_ros.node import run
 
 SERVICE_TIMEOUT = 30.0  # s to wait for sim_node's answer to a reset or a stop
+SIM_NODE = "/sim_node"
+SIM_LOST = "sim_node restarted mid-episode: the episode was lost"
 
 
 class NavigatorNode(LifecycleNode):
@@ -55,6 +60,7 @@ class NavigatorNode(LifecycleNode):
         self.tracker: EpisodeTracker | None = None
         self._waits: list[tuple[Callable[[], bool], float, Future]] = []
         self._stopping = ""
+        self._lost = ""  # why the running goal's episode is gone ("" while it is not)
 
     # -- lifecycle --------------------------------------------------------------------------------
     def configure(self) -> None:
@@ -71,6 +77,7 @@ class NavigatorNode(LifecycleNode):
         self._stopping = ""
         self.subscribe(EpisodeStatus, "/avgen/episode", self.on_status, qos.COMMAND)
         self.subscribe(Waypoint, "/avgen/waypoint", self.on_waypoint, qos.COMMAND)
+        self.subscribe(Heartbeat, HEARTBEAT_TOPIC, self.on_heartbeat, qos.HEARTBEAT)
         self.timer(0.05, self.on_timer)
         server = ActionServer(
             self,
@@ -116,6 +123,15 @@ class NavigatorNode(LifecycleNode):
         if self.tracker is not None:
             self.tracker.waypoint(msg.request_id, msg.target.x, msg.target.y)
 
+    def on_heartbeat(self, msg: Heartbeat) -> None:
+        """A sim_node heard unconfigured while an episode of ours runs is a new process (or one
+        cleaned up): that episode no longer exists, and no status of it will ever come."""
+        if msg.node != SIM_NODE or msg.state != State.PRIMARY_STATE_UNCONFIGURED:
+            return
+        if self.goal is not None and self.tracker is not None and not self.tracker.finished and not self._lost:
+            self._lost = SIM_LOST
+            self.warn(f"FindSound: {self.tracker.episode_id}: {SIM_LOST}")
+
     def on_timer(self) -> None:
         now = time.monotonic()
         for wait in list(self._waits):
@@ -146,12 +162,20 @@ class NavigatorNode(LifecycleNode):
 
     async def execute(self, goal_handle) -> FindSound.Result:
         self.goal = goal_handle
+        self.tracker = None
+        self._lost = ""
         self.goals += 1
         self.last_feedback = float("-inf")
         g = goal_handle.request
         try:
-            if not self.reset_client.service_is_ready():
-                return self._finish(goal_handle, None, "reset failed: no /avgen/reset_episode (is sim_node active?)")
+            # Waited for, not just checked: a navigator restarted a moment ago may not have
+            # discovered sim_node's service yet (every goal then failed at once).
+            if not await self._until(self.reset_client.service_is_ready, SERVICE_TIMEOUT):
+                return self._finish(
+                    goal_handle,
+                    None,
+                    f"reset failed: no /avgen/reset_episode within {SERVICE_TIMEOUT:.0f} s (is sim_node active?)",
+                )
             reset = self.reset_client.call_async(
                 ResetEpisode.Request(
                     mode=g.mode, split=g.split, index=g.index, seed=g.seed, map_yaml=g.map_yaml, sound=g.sound
@@ -166,10 +190,13 @@ class NavigatorNode(LifecycleNode):
             self.get_logger().info(f"FindSound: {answer.episode_id} started")
             timeout = g.timeout if g.timeout > 0 else self.episode_timeout
             await self._until(
-                lambda: tracker.finished or goal_handle.is_cancel_requested or bool(self._stopping), timeout
+                lambda: tracker.finished or goal_handle.is_cancel_requested or bool(self._stopping or self._lost),
+                timeout,
             )
             if tracker.finished:
                 return self._finish(goal_handle, tracker.outcome())
+            if self._lost:  # nothing left to stop
+                return self._finish(goal_handle, tracker.outcome(self._lost))
             if goal_handle.is_cancel_requested:
                 why = "canceled"
             elif self._stopping:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 
-from avgen_bringup.episodes import EpisodeClient, odom_to_map
+from avgen_bringup.episodes import EpisodeClient, EpisodeResult, odom_to_map
 from avgen_bringup.lifecycle_manager import LifecycleError, LifecycleManager, ManagedGraph
 from avgen_bringup.supervisor import NodeSpec, Supervisor
 from avgen_policy.checkpoint import load
@@ -77,6 +77,21 @@ def managed_graph(specs: list[NodeSpec], log_dir: Path, client: EpisodeClient, b
         client.node, [s.name for s in specs], lambda c, t: client.spin_until(c, t), bond_timeout=bond_timeout
     )
     return ManagedGraph(Supervisor(specs, log_dir), manager)
+
+
+def goal_lost(graph: ManagedGraph, navigator: str = "navigator_node"):
+    """``lost()`` for one goal: the navigator's process died (and was restarted) since the goal
+    was sent, so the goal is gone with it and no result will come."""
+    since = len(graph.events)
+
+    def lost() -> str:
+        for e in graph.events[since:]:
+            name, _, what = e.partition(": ")
+            if name == navigator and ("killed" in what or "exited" in what or "restarted" in what):
+                return "navigator_node restarted mid-episode: the goal was lost"
+        return ""
+
+    return lost
 
 
 def markdown(summary: dict, label: str) -> str:
@@ -134,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     client = EpisodeClient()
     graph = managed_graph(specs, out / "logs", client, args.bond_timeout)
     rows = []
+    current = None  # the episode being run: counted even when interrupted
     try:
 
         def tick() -> None:
@@ -150,7 +166,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"graph up (all active): {', '.join(s.name for s in specs)}", flush=True)
         for i, ep in enumerate(episodes):
             index = args.start + i
-            r = client.find_sound(args.split, index, args.episode_timeout, tick)
+            current = {"index": index, "ep": ep, "start": time.monotonic()}
+            # A node still restarting after a fault: wait for it, so that this goal has a graph.
+            client.spin_until(graph.settled, args.graph_timeout, tick)
+            current["start"] = time.monotonic()
+            r = client.find_sound(args.split, index, args.episode_timeout, tick, goal_lost(graph))
+            current = None
             rows.append({**r.row(), "scene_id": ep.scene_id, "sound_id": ep.sound_id})
             print(
                 f"episode {r.episode_id}  {'success' if r.success else 'failure':7s}  SPL {r.spl:.2f}  "
@@ -172,6 +193,26 @@ def main(argv: list[str] | None = None) -> int:
                 )
     except KeyboardInterrupt:
         print("interrupted: stopping the graph", file=sys.stderr)
+        if current is not None:  # the episode running at the interrupt is counted too
+            ep = current["ep"]
+            rows.append(
+                {
+                    **EpisodeResult(
+                        f"{args.split}/{current['index']:04d}",
+                        0.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                        float("nan"),
+                        0,
+                        0,
+                        "interrupted",
+                        time.monotonic() - current["start"],
+                    ).row(),
+                    "scene_id": ep.scene_id,
+                    "sound_id": ep.sound_id,
+                }
+            )
     finally:
         signal.signal(signal.SIGINT, previous)
         graph.stop()

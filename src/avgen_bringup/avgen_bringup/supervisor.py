@@ -61,17 +61,31 @@ class NodeSpec:
 class _Proc:
     spec: NodeSpec
     popen: subprocess.Popen | None = None
-    restarts: int = 0
+    restarts: int = 0  # deaths in a row, each within the window of the previous start
+    total: int = 0  # restarts over the whole run
     next_start: float = 0.0
+    started: float = 0.0  # time.monotonic() of the current process's start
     log_file: object = None
 
 
 class Supervisor:
-    def __init__(self, nodes: list[NodeSpec], log_dir: Path, max_restarts: int = 5, backoff: float = 1.0) -> None:
+    """The node processes. A node that dies is restarted after a backoff that doubles with each
+    death within ``window`` seconds of the previous one; after ``max_restarts`` such deaths in a
+    row it is given up. A node that ran ``window`` seconds before dying starts afresh (1 s, count
+    1): over a long run a node killed now and then is always restarted, a crash loop is not."""
+
+    def __init__(
+        self,
+        nodes: list[NodeSpec],
+        log_dir: Path,
+        max_restarts: int = 5,
+        backoff: float = 1.0,
+        window: float = 30.0,
+    ) -> None:
         self.procs = {n.name: _Proc(n) for n in nodes}
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        self.max_restarts, self.backoff = max_restarts, backoff
+        self.max_restarts, self.backoff, self.window = max_restarts, backoff, window
         self.events: list[str] = []
 
     def _start(self, p: _Proc) -> None:
@@ -80,6 +94,7 @@ class Supervisor:
         p.popen = subprocess.Popen(
             p.spec.command(), stdout=p.log_file, stderr=subprocess.STDOUT, start_new_session=True, env=os.environ.copy()
         )
+        p.started = time.monotonic()
 
     def start(self) -> None:
         for p in self.procs.values():
@@ -108,7 +123,8 @@ class Supervisor:
             if p.popen is None:
                 if now >= p.next_start:
                     self._start(p)
-                    events.append(f"{name}: restarted (restart {p.restarts})")
+                    p.total += 1
+                    events.append(f"{name}: restarted (restart {p.total})")
                 continue
             code = p.popen.poll()
             if code is None:
@@ -116,8 +132,13 @@ class Supervisor:
             why = describe_exit(code)
             tail = self._log_tail(name)
             p.popen = None
+            if now - p.started >= self.window:
+                p.restarts = 0  # it ran a while: a new fault, not a crash loop
             if p.restarts >= self.max_restarts:
-                events.append(f"{name}: {why}; not restarting (already restarted {p.restarts} times){tail}")
+                events.append(
+                    f"{name}: {why}; not restarting (died {p.restarts + 1} times within {self.window:g} s of "
+                    f"starting){tail}"
+                )
                 p.next_start = float("inf")
                 continue
             p.restarts += 1

@@ -12,7 +12,8 @@ Subscribes /avgen/action (DiscreteAction): applied only when its stamp is the cu
 Serves /avgen/reset_episode (ResetEpisode) and /avgen/stop_episode (std_srvs/Trigger: aborts
 the running episode, reason "aborted: stopped"). If no valid action arrives within
 ``republish_after`` seconds (wall clock), the current step is published again, so a lost
-message never stalls the loop.
+message never stalls the loop; an ended episode's last status is published again the same way,
+``FINAL_REPEATS`` times, so a navigator that missed it still learns how the episode ended.
 
 A lifecycle node (avgen_ros.lifecycle): ``configure`` builds the scene library, sound bank and
 renderer and checks ``start_episode``; ``activate`` starts the action subscription, the reset
@@ -46,6 +47,7 @@ from avgen_sim.simloop import MODES, SimConfig, SimulationLoop
 from avgen_sim.visual import scene_grid_in_odom
 
 MODE_NAMES = {v: k for k, v in MODES.items()}
+FINAL_REPEATS = 3  # times an ended episode's last status is published again, republish_after s apart
 
 
 class SimNode(LifecycleNode):
@@ -111,6 +113,7 @@ class SimNode(LifecycleNode):
         self.pub_traj = self.publisher(Path, "/avgen/trajectory", qos.COMMAND)
         self.last_publish = time.monotonic()
         self.republished = 0
+        self.final_repeats = FINAL_REPEATS  # no episode has ended yet: nothing to repeat
         self.traj = convert.GrowingPath()  # /avgen/trajectory of the current episode
         self.last_visuals = float("-inf")
         self.first_episode = None  # start_episode, checked now: a bad one fails the configuration
@@ -154,6 +157,7 @@ class SimNode(LifecycleNode):
     # -- episodes ---------------------------------------------------------------------------------
     def start(self, episode) -> None:
         obs = self.sim.reset(episode)
+        self.final_repeats = 0
         self.traj = convert.GrowingPath()
         self.publish_scene()
         self.publish(obs)
@@ -214,6 +218,14 @@ class SimNode(LifecycleNode):
             self.republished += 1
             self.warn(f"no action for step {self.sim.status.step} within {self.republish_after} s: publishing it again")
             self.publish(self.sim.observation)
+        elif (
+            not self.sim.running
+            and self.final_repeats < FINAL_REPEATS
+            and time.monotonic() - self.last_publish > self.republish_after
+        ):
+            self.final_repeats += 1
+            self.publish_status()
+            self.last_publish = time.monotonic()
 
     # -- publishing -------------------------------------------------------------------------------
     def publish(self, obs) -> None:
