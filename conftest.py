@@ -83,3 +83,19 @@ def pytest_report_header(config: pytest.Config) -> list[str]:
         if workers
         else f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (isolated, localhost discovery)",
     ]
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """The fault-injection tests' summary lines (``record_property("fault summary", line)``, which
+    pytest-xdist carries back from its workers), one per fault class, at the very end."""
+    lines = [
+        value
+        for reports in terminalreporter.stats.values()
+        for report in reports
+        for key, value in getattr(report, "user_properties", ())
+        if key == "fault summary"
+    ]
+    if lines:
+        terminalreporter.section("fault injection")
+        for line in dict.fromkeys(lines):
+            terminalreporter.write_line(line)

@@ -3,9 +3,10 @@ driven by ``ros2 run avgen_bringup stack``.
 
 - equivalence: the graph takes exactly the actions the in-process evaluator takes, for the same
   checkpoint, episode and seed, and reports the same metrics;
-- a node killed mid-episode is restarted, brought back to active by the lifecycle manager, and
-  the episode still ends normally; a node that stops answering (SIGSTOP: no heartbeats) is killed
-  and restarted the same way; nothing hangs.
+- each node type killed mid-episode (SIGKILL, at a random step) is restarted and brought back to
+  active by the lifecycle manager, and every episode ends on its own or with a reason that names
+  the fault, never by a timeout (the quick variant of test_faults); a node that stops answering
+  (SIGSTOP: no heartbeats) is killed and restarted the same way, and its episode ends normally.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+import stackfaults
 import torch
 
 from avgen_policy import checkpoint
@@ -107,46 +109,44 @@ def test_node_graph_takes_the_evaluators_actions(av_wan_checkpoint: Path, tmp_pa
     assert report["restarts"] == []
 
 
-def node_pids(executable: str) -> list[int]:
-    """Processes of ``executable`` on this test's ROS domain (other test runs use other domains)."""
-    domain = f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}".encode()
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().split(b"\0")
-            environ = (entry / "environ").read_bytes().split(b"\0")
-        except OSError:
-            continue
-        if any(arg.endswith(f"/{executable}".encode()) for arg in cmdline[:2]) and domain in environ:
-            pids.append(int(entry.name))
-    return pids
+QUICK_KILLS = int(os.environ.get("AVGEN_QUICK_KILLS", "1"))  # per node type in make test (test_faults: 20)
 
 
-@pytest.mark.parametrize(("victim", "sig"), [("policy_node", signal.SIGKILL), ("occupancy_node", signal.SIGSTOP)])
-def test_killed_or_stuck_node_is_restarted_reactivated_and_the_episode_ends(
-    av_wan_checkpoint: Path, tmp_path: Path, victim: str, sig: int
+def test_every_node_killed_mid_episode_is_restarted_and_no_episode_hangs(
+    av_wan_checkpoint: Path, tmp_path: Path, record_property
+) -> None:
+    """The quick variant of test_faults' campaign (stackfaults.check_kill_campaign): each node type
+    SIGKILLed at a random step of a running episode, one after the other. Each is re-activated
+    within the bound, and every episode ends on its own (success, wrong_stop, max_steps) or with a
+    reason naming the fault (sim_node or navigator_node restarted mid-episode), never by a timeout."""
+    seed = int(os.environ.get("AVGEN_FAULT_SEED", "23"))
+    stackfaults.check_kill_campaign(
+        av_wan_checkpoint, tmp_path / "stack", QUICK_KILLS, seed, MAX_STEPS, SPLIT, INDEX, record_property, "[quick] "
+    )
+
+
+def test_stuck_node_is_killed_restarted_reactivated_and_the_episode_ends(
+    av_wan_checkpoint: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "stack"
+    victim = "occupancy_node"
 
-    def kill_mid_episode(proc: subprocess.Popen) -> None:
+    def stop_mid_episode(proc: subprocess.Popen) -> None:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and proc.poll() is None:  # wait until the episode runs
             log = out / "logs" / "sim_node.log"
             if log.exists() and "episode test_unheard" in log.read_text():
                 break
             time.sleep(0.1)
-        pids = node_pids(victim)
+        pids = stackfaults.node_pids(victim)
         assert pids, f"no {victim} process found"
         for pid in pids:
-            os.kill(pid, sig)
+            os.kill(pid, signal.SIGSTOP)
 
-    result, report = run_stack(av_wan_checkpoint, out, "--bond-timeout", "5", while_running=kill_mid_episode)
+    result, report = run_stack(av_wan_checkpoint, out, "--bond-timeout", "5", while_running=stop_mid_episode)
     (row,) = report["rows"]
     events = report["restarts"]
-    if sig == signal.SIGSTOP:  # the bond: no heartbeat, so the manager kills it
-        assert f"{victim}: no heartbeat for 5 s; killed" in events, events
+    assert f"{victim}: no heartbeat for 5 s; killed" in events, events  # the bond: no heartbeat
     assert any(e.startswith(f"{victim}: killed by signal SIGKILL") and "restarting in" in e for e in events), events
     assert any(e.startswith(f"{victim}: restarted") for e in events), events
     assert f"{victim}: re-activated" in events, events
