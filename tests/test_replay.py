@@ -226,7 +226,8 @@ def test_replay_bad_input_is_a_clear_error(tour, av_wan, tmp_path: Path) -> None
     fails(replay(str(tmp_path / "nope"), *ck), "does not exist")
     no_odom = write_bag(tmp_path / "no_odom", tour[:2], topics=("audio", "depth"))
     fails(replay(str(no_odom), *ck), "has no /odom", "/avgen/audio")
-    killed = write_bag(tmp_path / "killed", tour[:2])
+    killed = write_bag(tmp_path / "killed", tour[:2])  # killed before its first chunk was written
     (killed / "metadata.yaml").unlink()
-    fails(replay(str(killed), *ck), "ros2 bag reindex")
+    (killed / "killed.mcap").write_bytes(b"\x89MC")
+    fails(replay(str(killed), *ck), "not an MCAP file", "ros2 bag reindex")
     fails(replay(str(no_odom), "--every", "0", *ck), "--every")

@@ -4,8 +4,10 @@ A live run: sim_node on a benchmark episode, occupancy_node and acoustic_node, a
 subscribes to the same topics (raw) and acts in lock-step, and `ros2 bag record` alongside. Then:
 rosbags reads the bag directly and every message equals what the probe received (bytes and
 deserialised values); `ros2 bag info` counts match; `ros2 bag play` into fresh perception nodes
-reproduces the live run's final grids; a SIGKILLed recorder leaves a readable bag; bad input is
-one clear error line and a non-zero exit.
+reproduces the live run's final grids; a SIGKILLed recorder leaves a readable bag (killed mid-write
+in a stream of sensor data: info and replay's reader give every message up to the last flushed
+chunk, reindex repairs it; ten times under ``make test-faults``); bad input is one clear error
+line and a non-zero exit.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import random
 import re
 import shutil
 import signal
@@ -62,6 +65,7 @@ DEEP_RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 DEEP_LATCHED = QoSProfile(
     depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
+SENSOR_TYPES = {"audio": BinauralAudio, "depth": Image, "odom": Odometry}
 PROBE_QOS = {"/avgen/episode": DEEP_RELIABLE, "/avgen/occupancy": DEEP_LATCHED, "/avgen/acoustic_map": DEEP_LATCHED}
 
 
@@ -392,6 +396,95 @@ def test_a_sigkilled_recorder_leaves_a_readable_bag(tmp_path: Path, storage: str
     again = ros2("bag", "info", str(bag))
     assert again.returncode == 0 and "was not closed" not in again.stderr
     assert f"Messages:          {count}" in again.stdout
+
+
+REPLAY_TOPICS = {"audio": "/avgen/audio", "depth": "/camera/depth/image_raw", "odom": "/odom"}
+
+
+def kill_recorder_mid_write(tmp_path: Path, rng) -> tuple[int, int]:
+    """Three sensor streams (about 4 MB/s) while ``ros2 bag record`` is SIGKILLed at a random moment,
+    mid-write. ``ros2 bag info`` and replay's reader (avgen_bringup.replay.read_bag) then give,
+    per topic, the first N published messages, where the missing ones were published within the
+    last flush interval (plus scheduling slack) before the kill; ``ros2 bag reindex`` gives a bag
+    that rosbags reads, with the same messages. Returns (steps published, steps recorded)."""
+    from avgen_bringup.replay import read_bag
+
+    bag = tmp_path / "killed"
+    probe = Probe("sensors")
+    pubs = {k: probe.node.create_publisher(cls, REPLAY_TOPICS[k], DEEP_RELIABLE) for k, cls in SENSOR_TYPES.items()}
+    args = ["-o", str(bag), *REPLAY_TOPICS.values(), "--flush-interval", "0.5", "--flush-bytes", str(1 << 20)]
+    recorder = Recorder(*args, log=tmp_path / "rec.log")
+    audio = np.zeros((2, 16000), dtype=np.float32)
+    depth = np.ones((128, 128), dtype=np.float32)
+    sent_at: list[float] = []  # monotonic time each step's three messages were published
+    try:
+        recorder.wait_subscribed(list(REPLAY_TOPICS.values()))
+        for pub in pubs.values():
+            probe.wait_for_subscribers(pub)
+        kill_at = time.monotonic() + rng.uniform(1.5, 3.0)
+        while time.monotonic() < kill_at:
+            t = convert.stamp(float(len(sent_at)))
+            pubs["audio"].publish(convert.audio_to_msg(audio, 16000, t, "base_link"))
+            pubs["depth"].publish(convert.depth_to_msg(depth, t, "camera_depth_optical_frame"))
+            pubs["odom"].publish(convert.pose_to_odom(np.array([len(sent_at) * 0.01, 0.0, 0.0]), t))
+            sent_at.append(time.monotonic())
+            probe.spin_until(lambda: False, 0.05)
+        os.killpg(recorder.proc.pid, signal.SIGKILL)
+        killed = time.monotonic()
+        recorder.proc.wait(10)
+    finally:
+        recorder.stop()
+        probe.close()
+    sent = len(sent_at)
+    info = ros2("bag", "info", str(bag))
+    assert info.returncode == 0 and "was not closed" in info.stderr, info.stdout + info.stderr
+    counts = {
+        k: int(re.search(rf"Topic: {re.escape(t)} \| Type: \S+ \| Count: (\d+)", info.stdout).group(1))
+        for k, t in REPLAY_TOPICS.items()
+    }
+    rec = read_bag(bag, REPLAY_TOPICS)
+    stamps = {k: [convert.seconds(m.header.stamp) for m in getattr(rec, k)] for k in REPLAY_TOPICS}
+    for k, n in counts.items():
+        assert stamps[k] == [float(i) for i in range(n)], k  # the first n, in order, none missing
+        assert 0 < n <= sent, (k, n, sent)
+        lost_since = killed - sent_at[n] if n < sent else 0.0  # the oldest lost message's age at the kill
+        assert lost_since < 0.5 + 1.5, (k, n, sent, lost_since)  # the flush interval, plus slack
+    r = ros2("bag", "reindex", str(bag))
+    assert r.returncode == 0, r.stderr
+    with Reader(bag) as reader:  # an independent reader needs the index: now there is one
+        by_topic = {
+            t: sum(1 for _ in reader.messages([c for c in reader.connections if c.topic == t]))
+            for t in REPLAY_TOPICS.values()
+        }
+    assert by_topic == {REPLAY_TOPICS[k]: n for k, n in counts.items()}
+    again = read_bag(bag, REPLAY_TOPICS)  # through rosbags now
+    assert {k: [convert.seconds(m.header.stamp) for m in getattr(again, k)] for k in REPLAY_TOPICS} == stamps
+    return sent, min(counts.values())
+
+
+def recorder_summary(results: list[tuple[int, int]]) -> str:
+    lost = [sent - kept for sent, kept in results]
+    return (
+        f"recorder kills: {len(results)} bags readable: {len(results)} steps published: "
+        f"{sum(s for s, _ in results)} recorded: {sum(k for _, k in results)} "
+        f"lost (the unflushed chunk): at most {max(lost)} steps per kill"
+    )
+
+
+def test_a_recorder_killed_mid_write_loses_only_its_last_chunk(tmp_path: Path, record_property) -> None:
+    record_property(
+        "fault summary", "[quick] " + recorder_summary([kill_recorder_mid_write(tmp_path, random.Random())])
+    )
+
+
+@pytest.mark.faults
+def test_a_recorder_killed_again_and_again_loses_only_its_last_chunks(tmp_path: Path, record_property) -> None:
+    rng = random.Random(int(os.environ.get("AVGEN_FAULT_SEED", "2023")))
+    results = []
+    for i in range(10):
+        (tmp_path / str(i)).mkdir()
+        results.append(kill_recorder_mid_write(tmp_path / str(i), rng))
+    record_property("fault summary", recorder_summary(results))
 
 
 def test_a_bag_without_metadata_yaml_is_read_from_its_storage_file(tmp_path: Path) -> None:

@@ -81,7 +81,9 @@ class Recording:
 
 
 def read_bag(path: Path, topics: dict[str, str]) -> Recording:
-    """Read the audio, depth, odometry (and episode) messages of a bag through rosbags."""
+    """Read the audio, depth, odometry (and episode) messages of a bag through rosbags; a bag
+    rosbags cannot open (no metadata.yaml, or an MCAP file without its summary: a recorder
+    killed mid-write) is read as ``ros2 bag info`` reads it, up to its last complete chunk."""
     from rosbags.rosbag2 import Reader, ReaderError
 
     hint = f" (a bag whose recorder was killed needs `ros2 bag reindex {path}` first)"
@@ -91,43 +93,74 @@ def read_bag(path: Path, topics: dict[str, str]) -> Recording:
     except FileNotFoundError:
         if not path.exists():
             raise ReplayError(f"bag '{path}' does not exist") from None
-        raise ReplayError(f"'{path}' has no metadata.yaml{hint}") from None
+        return _read_unclosed(path, topics, hint, f"'{path}' has no metadata.yaml")
     except (ReaderError, OSError, KeyError, ValueError) as exc:
-        raise ReplayError(f"cannot read bag '{path}': {exc}{hint}") from None
+        return _read_unclosed(path, topics, hint, f"cannot read bag '{path}': {exc}")
     rec = Recording()
     try:
-        by_topic = {c.topic: c for c in reader.connections}
-        wanted = {}
-        for key, topic in topics.items():
-            conn = by_topic.get(topic)
-            if conn is None:
-                if key == "episode":
-                    continue
-                have = ", ".join(sorted(by_topic)) or "none"
-                raise ReplayError(f"bag '{path}' has no {topic} ({TYPES[key]}); its topics: {have}")
-            if conn.msgtype != TYPES[key]:
-                raise ReplayError(f"{topic} in bag '{path}' is a {conn.msgtype}, expected {TYPES[key]}")
-            wanted[conn.id] = key
-        conns = [c for c in reader.connections if c.id in wanted]
+        wanted = _wanted(path, topics, {c.topic: c.msgtype for c in reader.connections})
+        conns = [c for c in reader.connections if c.topic in wanted]
         for conn, received, data in reader.messages(conns):
-            key = wanted[conn.id]
-            try:
-                msg = deserialize_message(bytes(data), CLASSES[key])
-            except Exception as exc:  # rclpy raises a bare RuntimeError / ValueError / TypeError for bad CDR
-                raise ReplayError(
-                    f"bag '{path}': a {conn.topic} message cannot be decoded as {TYPES[key]} "
-                    f"({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__})"
-                ) from None
-            stamp = convert.seconds(msg.header.stamp)
-            if key == "episode":
-                rec.episodes.append((stamp, msg.episode_id))
-                continue
-            getattr(rec, key).append(msg)
-            rec.samples[key].append(core.Sample(stamp, int(received)))
+            _add(rec, path, wanted[conn.topic], conn.topic, received, bytes(data))
     except ReaderError as exc:
         raise ReplayError(f"cannot read bag '{path}': {exc}{hint}") from None
     finally:
         reader.close()
+    return _complete(rec, path, topics)
+
+
+def _read_unclosed(path: Path, topics: dict[str, str], hint: str, why: str) -> Recording:
+    """Through the workspace's bag reader (avgen_ros2cli's, which ``ros2 bag`` uses): every
+    complete message of a killed recording, with its warning."""
+    try:
+        from avgen_ros2cli.api.bags import Bag, BagError
+    except ImportError:  # a real ros2cli instead of the workspace's: say how to repair the bag
+        raise ReplayError(f"{why}{hint}") from None
+    rec = Recording()
+    try:
+        with Bag(path) as bag:
+            for warning in bag.info.warnings:
+                log.warning(warning)
+            wanted = _wanted(path, topics, {t.name: t.type for t in bag.info.topics})
+            for topic, received, data in bag.messages(list(wanted)):
+                _add(rec, path, wanted[topic.name], topic.name, received, data)
+    except BagError as exc:
+        raise ReplayError(f"cannot read bag '{path}': {exc}{hint}") from None
+    return _complete(rec, path, topics)
+
+
+def _wanted(path: Path, topics: dict[str, str], types: dict[str, str]) -> dict[str, str]:
+    """topic -> key of the topics to read, their types checked ({topic: type} of the bag)."""
+    wanted = {}
+    for key, topic in topics.items():
+        if topic not in types:
+            if key == "episode":
+                continue
+            have = ", ".join(sorted(types)) or "none"
+            raise ReplayError(f"bag '{path}' has no {topic} ({TYPES[key]}); its topics: {have}")
+        if types[topic] != TYPES[key]:
+            raise ReplayError(f"{topic} in bag '{path}' is a {types[topic]}, expected {TYPES[key]}")
+        wanted[topic] = key
+    return wanted
+
+
+def _add(rec: Recording, path: Path, key: str, topic: str, received: int, data: bytes) -> None:
+    try:
+        msg = deserialize_message(data, CLASSES[key])
+    except Exception as exc:  # rclpy raises a bare RuntimeError / ValueError / TypeError for bad CDR
+        raise ReplayError(
+            f"bag '{path}': a {topic} message cannot be decoded as {TYPES[key]} "
+            f"({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__})"
+        ) from None
+    stamp = convert.seconds(msg.header.stamp)
+    if key == "episode":
+        rec.episodes.append((stamp, msg.episode_id))
+        return
+    getattr(rec, key).append(msg)
+    rec.samples[key].append(core.Sample(stamp, int(received)))
+
+
+def _complete(rec: Recording, path: Path, topics: dict[str, str]) -> Recording:
     for key in ("audio", "depth", "odom"):
         if not getattr(rec, key):
             raise ReplayError(f"bag '{path}' has no {topics[key]} messages")

@@ -154,17 +154,27 @@ class RecordOptions:
     include_hidden: bool = False
     wait_for_topics: float = 60.0  # s a named topic may take to appear (0: forever)
     flush_interval: float = 0.5  # s between chunk flushes (what a SIGKILL can lose)
+    flush_bytes: int = 4 << 20  # ... or sooner, once this many message bytes wait unflushed
     polling_interval: float = 0.1  # s between graph queries
     node_name: str = "rosbag2_recorder"
     max_duration: float = 0.0  # s; stop by itself after this long (0: until Ctrl-C)
 
 
 class Recorder:
+    """``ros2 bag record``. Crash safety: every ``flush_interval`` seconds, and as soon as
+    ``flush_bytes`` of messages wait unflushed, the open chunk is ended and written to the file
+    (BagWriter.flush). A SIGKILL therefore loses at most the messages received since the last
+    flush - under ``flush_interval`` s of them and under ``flush_bytes`` plus one message -
+    besides those DDS had not delivered yet (at most SUBSCRIPTION_DEPTH per topic); the file
+    is then read up to its last complete chunk (``ros2 bag info``, ``play``, replay) and
+    ``ros2 bag reindex`` rewrites it with its index."""
+
     def __init__(self, options: RecordOptions) -> None:
         self.o = options
         self.named = [normalise_topic(t) for t in options.topics]
         self.subscribed: dict[str, int] = {}
         self.ignored: set[str] = set()
+        self.unflushed = 0  # message bytes written since the last flush
 
     def _candidates(self, graph: dict[str, list[str]]) -> list[str]:
         if self.o.all_topics:
@@ -199,10 +209,17 @@ class Recorder:
 
         def on_message(data: bytes, info: dict, handle: int = handle) -> None:
             writer.write(handle, int(info.get("received_timestamp") or time.time_ns()), data)
+            self.unflushed += len(data)
+            if self.unflushed >= self.o.flush_bytes:
+                self._flush(writer)
 
         ros.node.create_subscription(cls, topic, on_message, adapted_qos(offered, SUBSCRIPTION_DEPTH), raw=True)
         self.subscribed[topic] = handle
         log("INFO", name, f"Subscribed to topic '{topic}'")
+
+    def _flush(self, writer: BagWriter) -> None:
+        writer.flush()
+        self.unflushed = 0
 
     def run(self, on_ready: Callable[[], None] | None = None) -> BagWriter:
         writer = BagWriter(self.o.output, self.o.storage)
@@ -240,7 +257,7 @@ class Recorder:
                             log("INFO", self.o.node_name, f"Waiting for a publisher on {', '.join(missing)}")
                     if now >= next_flush:
                         next_flush = now + self.o.flush_interval
-                        writer.flush()
+                        self._flush(writer)
                     ros.executor.spin_once(timeout_sec=min(0.05, self.o.flush_interval))
             drain_until = time.monotonic() + 0.3  # what DDS delivered before the stop still gets written
             while time.monotonic() < drain_until:

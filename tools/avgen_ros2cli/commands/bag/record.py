@@ -36,6 +36,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="Seconds between flushes to disk: a killed recorder loses at most this much (default 0.5).",
     )
     parser.add_argument(
+        "--flush-bytes",
+        type=int,
+        default=4 << 20,
+        metavar="BYTES",
+        help="Flush sooner once this many message bytes wait unflushed (default 4194304: 4 MiB).",
+    )
+    parser.add_argument(
         "-p", "--polling-interval", type=int, default=100, help="Milliseconds between queries for new topics."
     )
     parser.add_argument(
@@ -53,8 +60,8 @@ def main(args: argparse.Namespace) -> str | None:
         return "[ERROR] [ros2bag]: Need to specify at least one topic, or --all"
     if args.all and topics:
         return "[ERROR] [ros2bag]: Give either topics or --all, not both"
-    if args.flush_interval <= 0 or args.polling_interval <= 0:
-        return "[ERROR] [ros2bag]: --flush-interval and --polling-interval must be positive"
+    if args.flush_interval <= 0 or args.polling_interval <= 0 or args.flush_bytes <= 0:
+        return "[ERROR] [ros2bag]: --flush-interval, --flush-bytes and --polling-interval must be positive"
     options = RecordOptions(
         output=args.output or time.strftime("rosbag2_%Y_%m_%d-%H_%M_%S"),
         storage=args.storage,
@@ -63,6 +70,7 @@ def main(args: argparse.Namespace) -> str | None:
         include_hidden=args.include_hidden_topics,
         wait_for_topics=args.wait_for_topics,
         flush_interval=args.flush_interval,
+        flush_bytes=args.flush_bytes,
         polling_interval=args.polling_interval / 1000.0,
         node_name=args.node_name,
         max_duration=args.max_duration,
