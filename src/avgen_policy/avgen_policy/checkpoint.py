@@ -7,13 +7,16 @@ needs. Loading checks the format and the agent type and says what is wrong.
 
 from __future__ import annotations
 
+import errno
 import os
 import pickle
 import random
 import subprocess
 import tempfile
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import torch
@@ -76,22 +79,60 @@ def _tuplify(x):
 
 
 def save(path: str | Path, payload: dict) -> Path:
-    """Write atomically: a killed run leaves the previous checkpoint intact."""
+    """Write atomically and durably: a run killed (or a machine losing power) while saving keeps
+    the previous checkpoint intact, and a full disk is one clear error, not a torn file."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": FORMAT, "version": VERSION, **payload}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
+    return write_atomically(path, lambda f: torch.save(payload, f), "checkpoint")
+
+
+def write_atomically(path: Path, write: Callable[[BinaryIO], None], what: str = "file") -> Path:
+    """``write`` into a temporary file beside ``path``, fsync it, rename it onto ``path`` and
+    fsync the folder: readers see the old file or the new one, never a part. An OSError (a full
+    disk, a read-only folder) raises a one-line CheckpointError naming the file; the temporary
+    file goes and the previous ``path`` stays as it was."""
     try:
-        torch.save(payload, tmp)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    except OSError as exc:
+        raise CheckpointError(_write_error(path, exc, what)) from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a checkpoint is an ordinary file
         os.replace(tmp, path)
+    except OSError as exc:
+        raise CheckpointError(_write_error(path, exc, what)) from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+    fsync_dir(path.parent)
     return path
+
+
+def fsync_dir(folder: Path) -> None:
+    """Make a rename or a new file in ``folder`` durable (POSIX: the entry lives in the folder).
+    Best effort: a file system that cannot sync folders (EINVAL) has written the file already."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        if exc.errno not in (errno.EINVAL, errno.ENOTSUP, errno.EBADF):
+            raise
+    finally:
+        os.close(fd)
+
+
+def _write_error(path: Path, exc: OSError, what: str) -> str:
+    kept = f"; the previous {what} is kept" if path.exists() else ""
+    return f"cannot write {what} {path}: {exc.strerror or exc}{kept}"
 
 
 def resolve_model(spec: str) -> Path:
