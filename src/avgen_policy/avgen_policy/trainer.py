@@ -8,11 +8,18 @@ validation on val_unheard), TensorBoard events under ``tb/``, ``last.pt`` (every
 ``last.pt`` and continues; the environments start fresh episodes. Rows that a killed run logged
 after its last checkpoint are dropped from both CSVs, since the resumed run does those updates
 again; TensorBoard is told to purge its events after the checkpoint's step (``purge_step``) for
-the same reason. A resumed run keeps the CSV columns it was started with.
+the same reason. A resumed run keeps the CSV columns it was started with. Checkpoints and the
+CSVs' rewrites are written to a temporary file, fsynced and renamed, rows are fsynced as they are
+appended; a resume drops a row torn by a kill and the temporary files a kill left. What is not
+restored: the episodes in progress, the GRU states and DAgger's replay of earlier rollouts, so a
+resumed run follows the same schedule as an uninterrupted one but not its exact trajectories.
 
 ``--nproc N`` runs N processes of decentralised data-parallel PPO (DD-PPO): each process steps
 its own environments, gradients are averaged by DistributedDataParallel over
 ``torch.distributed`` (gloo on CPU, NCCL on GPUs); process 0 logs, validates and checkpoints.
+Every process's RNG states are checkpointed (a resume used to give every process process 0's
+streams: the same episodes and actions twice), and the spawned processes die with the ``train``
+that started them (SIGKILLed, it used to leave them training on, alone).
 Started by torchrun instead (:func:`run_under_torchrun`), every process joins torchrun's group:
 the same run across machines (docs/training_at_scale.md).
 """
@@ -20,10 +27,15 @@ the same run across machines (docs/training_at_scale.md).
 from __future__ import annotations
 
 import csv
+import ctypes
 import datetime
+import io
 import os
 import random
+import signal
 import socket
+import sys
+import threading
 import time
 from collections import deque
 from pathlib import Path
@@ -134,8 +146,7 @@ class Trainer:
             )
 
     # -- checkpoints ----------------------------------------------------------------------------
-    def _payload(self) -> dict:
-        aug = getattr(self.env.audio, "augmenter", None)
+    def _payload(self, ranks_rng: list[dict] | None = None) -> dict:
         return {
             **checkpoint.model_payload(self.policy, self.config),
             "optimizer": self.ppo.optimizer.state_dict(),
@@ -149,6 +160,15 @@ class Trainer:
             "metrics_of": "all processes",  # train.csv's reward, SR and SPL: before this key, process 0's episodes
             "seed": self.seed,
             "git": checkpoint.git_revision(),
+            **self._rng_states(),  # process 0's: what a one-process run resumes (and checkpoints before ranks_rng)
+            "ranks_rng": ranks_rng,  # every process's (DD-PPO), in rank order; None with one process
+            "recent": list(self.recent),  # the episodes train.csv's means are over: a resumed row goes on from them
+        }
+
+    def _rng_states(self) -> dict:
+        """This process's random streams, as plain data."""
+        aug = getattr(self.env.audio, "augmenter", None)
+        return {
             "rng": checkpoint.rng_state(),
             "sampler_rng": self.sampler.rng.bit_generator.state,
             "augment_rng": aug.rng.bit_generator.state if aug is not None else None,
@@ -156,6 +176,26 @@ class Trainer:
             "agent_generator": self.agent.generator.get_state(),
             "mix_rng": self.mix_rng.bit_generator.state,
         }
+
+    def _set_rng_states(self, data: dict) -> None:
+        checkpoint.set_rng_state(data["rng"])
+        self.sampler.rng.bit_generator.state = data["sampler_rng"]
+        aug = getattr(self.env.audio, "augmenter", None)
+        if aug is not None and data.get("augment_rng") is not None:
+            aug.rng.bit_generator.state = data["augment_rng"]
+        self.ppo.generator.set_state(data["ppo_generator"])
+        self.agent.generator.set_state(data["agent_generator"])
+        if data.get("mix_rng") is not None:
+            self.mix_rng.bit_generator.state = data["mix_rng"]
+
+    def _gather_rng_states(self) -> list[dict] | None:
+        """Every process's streams on process 0 (a collective: every process calls it at the same
+        checkpoint); None with one process and on the other processes."""
+        if self.world == 1:
+            return None
+        gathered: list | None = [None] * self.world if self.rank == 0 else None
+        dist.gather_object(self._rng_states(), gathered, dst=0)
+        return gathered
 
     def _resume(self) -> None:
         path = self.out / "last.pt"
@@ -168,23 +208,22 @@ class Trainer:
         self.best_spl, self.episodes_done = float(data["best_spl"]), int(data["episodes"])
         score = data.get("best_score")
         self.best_score = tuple(float(v) for v in score) if score is not None else None
-        checkpoint.set_rng_state(data["rng"])
-        self.sampler.rng.bit_generator.state = data["sampler_rng"]
-        aug = getattr(self.env.audio, "augmenter", None)
-        if aug is not None and data.get("augment_rng") is not None:
-            aug.rng.bit_generator.state = data["augment_rng"]
-        self.ppo.generator.set_state(data["ppo_generator"])
-        self.agent.generator.set_state(data["agent_generator"])
-        if data.get("mix_rng") is not None:
-            self.mix_rng.bit_generator.state = data["mix_rng"]
+        ranks = data.get("ranks_rng")
+        if ranks is not None and len(ranks) == self.world:
+            self._set_rng_states(ranks[self.rank])
+        elif self.rank == 0:  # one process, or a checkpoint from before per-process streams
+            self._set_rng_states(data)
+        # else: another process of an older DD-PPO checkpoint keeps its own seeded streams
+        self.recent.extend(data.get("recent") or [])
         if self.rank == 0:
+            remove_temporary_files(self.out)
             for name in ("train.csv", "val.csv"):
                 drop_rows_after(self.out / name, self.ppo.update_count)
         # TensorBoard's step is the decision count: what a killed run logged after last.pt is hidden
         self._tb_purge_step = self.decisions + 1
 
-    def save(self, name: str = "last.pt") -> Path:
-        return checkpoint.save(self.out / name, self._payload())
+    def save(self, name: str = "last.pt", ranks_rng: list[dict] | None = None) -> Path:
+        return checkpoint.save(self.out / name, self._payload(ranks_rng))
 
     # -- logging --------------------------------------------------------------------------------
     def _csv(self, name: str, fields: list[str], row: dict) -> None:
@@ -195,11 +234,18 @@ class Trainer:
         if not new:
             with path.open(newline="") as f:
                 fields = next(csv.reader(f), fields) or fields
-        with path.open("a", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
-            if new:
-                w.writeheader()
-            w.writerow(row)
+        text = io.StringIO()
+        w = csv.DictWriter(text, fieldnames=fields, extrasaction="ignore")
+        if new:
+            w.writeheader()
+        w.writerow(row)
+        try:  # one write, synced: a kill tears at most this row, which a resume drops
+            with path.open("a", newline="") as f:
+                f.write(text.getvalue())
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as exc:
+            raise checkpoint.CheckpointError(f"cannot write log {path}: {exc.strerror or exc}") from None
 
     def validate(self) -> dict:
         """Means over the ``val_episodes`` first episodes of ``val_unheard``. With DD-PPO every
@@ -234,35 +280,40 @@ class Trainer:
         )
         start = time.monotonic() - self.elapsed
         last_stats: dict = {}
-        while self.ppo.update_count < total:
-            t0 = time.monotonic()
-            imitate = cfg.imitation.active(self.ppo.update_count)
-            beta = cfg.imitation.beta(self.ppo.update_count) if imitate else 0.0
-            obs, masks = self._collect(rollout, obs, masks, episode_reward, imitate, beta)
-            stats = self._update(rollout, imitate, beta)
-            self.decisions += T * E * self.world
-            self.elapsed = time.monotonic() - start
-            rate = T * E * self.world / max(time.monotonic() - t0, 1e-9)
-            out_of_time = self._out_of_time()
-            n = self.ppo.update_count
-            validating = n % cfg.train.val_every == 0 or (n == total and self.validate_at_end) or out_of_time
-            if self.rank != 0:
+        try:
+            while self.ppo.update_count < total:
+                t0 = time.monotonic()
+                imitate = cfg.imitation.active(self.ppo.update_count)
+                beta = cfg.imitation.beta(self.ppo.update_count) if imitate else 0.0
+                obs, masks = self._collect(rollout, obs, masks, episode_reward, imitate, beta)
+                stats = self._update(rollout, imitate, beta)
+                self.decisions += T * E * self.world
+                self.elapsed = time.monotonic() - start
+                rate = T * E * self.world / max(time.monotonic() - t0, 1e-9)
+                out_of_time = self._out_of_time()
+                n = self.ppo.update_count
+                validating = n % cfg.train.val_every == 0 or (n == total and self.validate_at_end) or out_of_time
+                saving = n % cfg.train.checkpoint_every == 0 or n == total or out_of_time
+                if self.rank != 0:
+                    if validating:
+                        self.validate()  # this process's share; process 0 logs the gathered means
+                    if saving:
+                        self._gather_rng_states()
+                    if out_of_time:
+                        break
+                    continue
+                last_stats = self._log(writer, bar, stats, rate, imitate, beta)
                 if validating:
-                    self.validate()  # this process's share; process 0 logs the gathered means
+                    self._validate_and_log(writer)
+                if saving:
+                    self.save(ranks_rng=self._gather_rng_states())
                 if out_of_time:
+                    bar.write(f"time budget of {cfg.train.max_minutes} min spent after {n} updates: stopping")
                     break
-                continue
-            last_stats = self._log(writer, bar, stats, rate, imitate, beta)
-            if validating:
-                self._validate_and_log(writer)
-            if n % cfg.train.checkpoint_every == 0 or n == total or out_of_time:
-                self.save()
-            if out_of_time:
-                bar.write(f"time budget of {cfg.train.max_minutes} min spent after {n} updates: stopping")
-                break
-        bar.close()
-        if writer is not None:
-            writer.close()
+        finally:  # also when a write fails: the bar ends before the error is printed
+            bar.close()
+            if writer is not None:
+                writer.close()
         return last_stats
 
     def _open_writer(self):
@@ -399,23 +450,50 @@ class Trainer:
 
 def drop_rows_after(path: Path, update: int) -> int:
     """Remove the log rows of updates after ``update`` (a run killed between two checkpoints logged
-    updates that its resume does again: without this they would appear twice). Returns how many
-    rows went; the file is replaced atomically."""
+    updates that its resume does again: without this they would appear twice), and a last row
+    that a kill tore (no line end, too few fields). Returns how many rows went; the file is
+    replaced atomically. A file whose header itself is torn goes: the next row writes a new one."""
     if not path.exists():
         return 0
     with path.open(newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        return 0
-    col = rows[0].index("update")
-    kept = [rows[0]] + [r for r in rows[1:] if r and int(r[col]) <= update]
-    dropped = len(rows) - len(kept)
+        text = f.read()
+    complete = text[: text.rfind("\n") + 1]  # what follows the last line end is a torn row
+    rows = list(csv.reader(io.StringIO(complete)))
+    if not rows or "update" not in rows[0]:
+        path.unlink()
+        return max(0, len(rows) - 1)
+    col, width = rows[0].index("update"), len(rows[0])
+    kept = [rows[0]] + [r for r in rows[1:] if len(r) == width and _update_of(r[col], update + 1) <= update]
+    dropped = len(rows) - len(kept) + (complete != text)
     if dropped:
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        with tmp.open("w", newline="") as f:
-            csv.writer(f).writerows(kept)
-        os.replace(tmp, path)
+        checkpoint.write_atomically(path, lambda f: f.write(_csv_text(kept).encode()), "log")
     return dropped
+
+
+def _update_of(field: str, otherwise: int) -> int:
+    try:
+        return int(field)
+    except ValueError:
+        return otherwise
+
+
+def _csv_text(rows: list[list[str]]) -> str:
+    out = io.StringIO()
+    csv.writer(out).writerows(rows)
+    return out.getvalue()
+
+
+TEMPORARY = ("last.pt", "best.pt", "train.csv", "val.csv")  # the files whose writes go through a temporary
+
+
+def remove_temporary_files(out: Path) -> list[Path]:
+    """The temporary files of writes a kill interrupted (``last.pt<random>.tmp``, ...): never read
+    (a resume loads the complete ``last.pt``), removed so that killed runs do not pile them up.
+    Called under the run lock, when no other process writes into ``out``."""
+    gone = [p for p in out.glob("*.tmp") if p.name.startswith(TEMPORARY)]
+    for p in gone:
+        p.unlink(missing_ok=True)
+    return gone
 
 
 def validation_rows(trainer: Trainer, rank: int = 0, world: int = 1) -> list[dict]:
@@ -485,7 +563,9 @@ def _worker(
     seed: int,
     resume: bool,
     max_updates: int | None,
+    parent: int,
 ) -> None:
+    die_with_parent(parent)
     os.environ["LOCAL_RANK"] = str(rank)  # --nproc: one machine, so the rank is the local rank (GPU index)
     _init_group(config, rank, world, f"tcp://127.0.0.1:{port}")
     try:
@@ -493,6 +573,31 @@ def _worker(
         dist.barrier()  # rank 0 writes the last checkpoint: the group outlives every process's last collective
     finally:
         dist.destroy_process_group()
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent: int) -> None:
+    """End this process when ``parent`` (the ``train`` that spawned it) dies: a SIGKILLed
+    ``train`` otherwise leaves its DD-PPO processes training on, alone. On Linux the kernel sends
+    SIGKILL (prctl PR_SET_PDEATHSIG); elsewhere a thread polls the parent once a second."""
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+        except (OSError, AttributeError):
+            pass
+        else:
+            if os.getppid() != parent:  # it died before prctl took effect
+                os.kill(os.getpid(), signal.SIGKILL)
+            return
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
 def lost_peer(exc: BaseException) -> bool:
@@ -702,6 +807,7 @@ def _spawn(
             config.train.seed if seed is None else seed,
             resume,
             max_updates,
+            os.getpid(),
         ),
         nprocs=nproc,
         join=True,
