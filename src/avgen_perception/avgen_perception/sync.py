@@ -32,17 +32,23 @@ class PoseBuffer:
     def push(self, t: float, pose: np.ndarray) -> bool:
         """Add a pose; returns True if it jumped away from the previous one (or time went back).
 
-        A pose older than the newest but within the kept history, and near the pose kept nearest
-        to it in time, is a late message (delivered out of order), not time going back: it is
-        filed in order. Time going back before the kept history is a new run (a bag that
-        loops, a restarted sim)."""
+        A pose of a stamp strictly between two kept ones, at none of the kept stamps and near
+        its neighbours, is a late message (delivered out of order): it is filed in order. Any
+        other step back in time is a new run (a bag that loops, a restarted sim: its first
+        stamps are ones already kept, at the same odom origin, so they cannot be told from
+        repeats and must not be taken for them)."""
         pose = np.asarray(pose, dtype=np.float64)
         jumped = False
         if self.stamps:
             if t < self.stamps[-1] - self.tolerance:
-                i = min(range(len(self.stamps)), key=lambda j: abs(self.stamps[j] - t))
-                late = t >= self.stamps[0] - self.tolerance
-                jumped = not late or np.hypot(*(pose[:2] - self.poses[i][:2])) > self.max_jump
+                i = bisect.bisect_left(self.stamps, t)  # stamps[i - 1] < t <= stamps[i]
+                late = (
+                    0 < i < len(self.stamps)
+                    and t - self.stamps[i - 1] > self.tolerance
+                    and self.stamps[i] - t > self.tolerance
+                    and max(np.hypot(*(pose[:2] - self.poses[j][:2])) for j in (i - 1, i)) <= self.max_jump
+                )
+                jumped = not late
             elif np.hypot(*(pose[:2] - self.poses[-1][:2])) > self.max_jump:
                 jumped = True
         if jumped:

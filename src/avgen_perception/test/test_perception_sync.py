@@ -61,6 +61,9 @@ def test_a_late_pose_within_the_history_is_filed_in_order_not_a_time_reset():
     assert poses.stamps == [0.0, 1.0, 2.0, 3.0] and poses.lookup(2.0)[0] == 0.5
     assert poses.push(1.5, np.array([9.0, 0.0, 0.0]))  # late but far from its neighbours: a jump
     assert poses.stamps == [1.5]
+    for t in (1.0, 2.0, 3.0):
+        poses.push(t, np.array([0.0, 0.0, 0.0]))
+    assert poses.push(1.0, np.zeros(3))  # a kept stamp again (a restarted sim's first steps): a new run
 
 
 class AveragingMap:
