@@ -198,6 +198,7 @@ def kill_campaign(
         t0 = time.monotonic()
         for pid in pids:
             os.kill(pid, signal.SIGKILL)
+        watch.status = None  # the next kill waits for a status sent after this one (a dead sim's last one is stale)
         gave_up = re.compile(rf"^{victim}: (could not be re-activated|.*not restarting)")
         while time.monotonic() - t0 < recover_timeout and alive():
             if run.count(f"{victim}: re-activated") > before:

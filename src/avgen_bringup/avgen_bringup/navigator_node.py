@@ -12,9 +12,9 @@ soft SPL, SNA, distance to goal, actions, collisions, reason): SUCCEEDED when th
 the sound, ABORTED when the episode failed (a wrong STOP, the step limit) or could not start. A
 cancel stops the episode (/avgen/stop_episode) and returns CANCELED with where it stood; so does a
 goal that runs longer than its ``timeout`` (or ``episode_timeout``), as ABORTED. A sim_node that
-restarts mid-episode (its heartbeat says unconfigured: its episode is gone) aborts the goal at
-once with the reason "sim_node restarted mid-episode: the episode was lost" instead of waiting
-for the timeout. One goal at a time: a second one is rejected while one runs.
+restarts mid-episode (its heartbeats' sequence starts again: a new process, whose episode is
+gone) aborts the goal at once with the reason "sim_node restarted mid-episode: the episode was
+lost" instead of waiting for the timeout. One goal at a time: a second one is rejected while one runs.
 
 A lifecycle node: ``configure`` creates the service clients; ``activate`` starts the action
 server and the subscriptions; ``deactivate`` aborts a running goal. The bookkeeping is
@@ -27,7 +27,6 @@ import sys
 import time
 from collections.abc import Callable
 
-from lifecycle_msgs.msg import State
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
 from std_srvs.srv import Trigger
@@ -43,6 +42,7 @@ from avgen_ros.node import run
 SERVICE_TIMEOUT = 30.0  # s to wait for sim_node's answer to a reset or a stop
 SIM_NODE = "/sim_node"
 SIM_LOST = "sim_node restarted mid-episode: the episode was lost"
+SEQUENCE_SLACK = 4  # heartbeats a late delivery may be behind the newest (1 s at 0.25 s)
 
 
 class NavigatorNode(LifecycleNode):
@@ -61,6 +61,7 @@ class NavigatorNode(LifecycleNode):
         self._waits: list[tuple[Callable[[], bool], float, Future]] = []
         self._stopping = ""
         self._lost = ""  # why the running goal's episode is gone ("" while it is not)
+        self._sim_sequence: int | None = None  # the newest sequence number of sim_node's heartbeats
 
     # -- lifecycle --------------------------------------------------------------------------------
     def configure(self) -> None:
@@ -124,11 +125,17 @@ class NavigatorNode(LifecycleNode):
             self.tracker.waypoint(msg.request_id, msg.target.x, msg.target.y)
 
     def on_heartbeat(self, msg: Heartbeat) -> None:
-        """A sim_node heard unconfigured while an episode of ours runs is a new process (or one
-        cleaned up): that episode no longer exists, and no status of it will ever come."""
-        if msg.node != SIM_NODE or msg.state != State.PRIMARY_STATE_UNCONFIGURED:
+        """sim_node's heartbeats counting from 0 again (beyond a reordering) while an episode of
+        ours runs: a new process, so that episode no longer exists and no status of it will
+        come. (Its first beats, unconfigured, are sent before discovery has matched us: they
+        are lost, so the state alone would miss most restarts.)"""
+        if msg.node != SIM_NODE:
             return
-        if self.goal is not None and self.tracker is not None and not self.tracker.finished and not self._lost:
+        seq, last = int(msg.sequence), self._sim_sequence
+        self._sim_sequence = seq if last is None or seq < last - SEQUENCE_SLACK else max(last, seq)
+        restarted = last is not None and seq < last - SEQUENCE_SLACK
+        running = self.goal is not None and self.tracker is not None and not self.tracker.finished
+        if restarted and running and not self._lost:
             self._lost = SIM_LOST
             self.warn(f"FindSound: {self.tracker.episode_id}: {SIM_LOST}")
 
