@@ -148,6 +148,7 @@ class Kill:
 @dataclass
 class Campaign:
     kills: list[Kill] = field(default_factory=list)
+    stall: str = ""  # the graph's state when no episode progressed any more
 
     def summary(self) -> str:
         c = Counter(k.outcome for k in self.kills)
@@ -162,6 +163,22 @@ class Campaign:
                 ok = sum(k.outcome == "survived" for k in mine)
                 parts.append(f"{name} {ok}/{len(mine)} (recovery <= {worst:.1f} s)")
         return "node kills by type: " + ", ".join(parts)
+
+
+def graph_state() -> str:
+    """What each node reports (/diagnostics: state, input rates, warnings) and who publishes and
+    subscribes the loop's topics: to tell which node stopped hearing which input."""
+    out = []
+    for args in (
+        ["run", "avgen_bringup", "monitor", "--once", "--nodes", "6", "--timeout", "10"],
+        *(["topic", "info", "-v", t] for t in ("/avgen/occupancy", "/odom", "/avgen/action", "/avgen/waypoint")),
+    ):
+        try:
+            r = subprocess.run([str(ROS2), *args], capture_output=True, text=True, timeout=40)
+            out.append(f"$ ros2 {' '.join(args)}\n{r.stdout[-4000:]}{r.stderr[-500:]}")
+        except subprocess.TimeoutExpired:
+            out.append(f"$ ros2 {' '.join(args)}: no answer within 40 s")
+    return "\n".join(out)
 
 
 def schedule(per_node: int, rng: random.Random, nodes: tuple[str, ...] = NODE_TYPES) -> list[str]:
@@ -188,6 +205,7 @@ def kill_campaign(
         step = rng.randint(1, max(1, max_steps - 3))
         status = watch.at_step(step, episode_timeout, alive)
         if status is None:
+            campaign.stall = graph_state() if alive() else ""
             break  # the stack ended or stalled: the caller's checks say which
         pids = node_pids(victim)
         if not pids:
@@ -294,7 +312,7 @@ def check_kill_campaign(
     tally = episode_tally(report["rows"], watch.seen)
     record("fault summary", f"{label}{tally.summary()}")
     detail = f"{campaign.kills}\n{run.tail()}\n{logs(out)}"
-    assert len(campaign.kills) == len(victims), f"the campaign stopped early\n{detail}"
+    assert len(campaign.kills) == len(victims), f"the campaign stopped early\n{campaign.stall}\n{detail}"
     assert all(k.outcome == "survived" for k in campaign.kills), detail
     assert code == 130, detail  # interrupted by us, not failed
     assert not tally.hung, (tally.hung, detail)

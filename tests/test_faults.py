@@ -5,6 +5,9 @@
   re-activated; every episode is counted once and ends on its own or with a reason that names
   the fault; nothing waits past its bound (stackfaults.check_kill_campaign). test_stack runs
   the same with one kill per node type.
+- A restarted policy acts as the policy would from its state: policy_node SIGKILLed mid-episode
+  comes back with a cleared memory, and the episode's actions are exactly the in-process
+  evaluator's with the memory cleared before one decision (``evaluate(forget_at=...)``).
 - Message faults: ``AVGEN_FAULTS`` (avgen_ros.faults, the nodes' test hook) drops, duplicates and
   delays a share of the messages every node receives, on every topic. The graph still takes
   exactly the in-process evaluator's actions (test_stack's equivalence), since every input is
@@ -27,7 +30,7 @@ import stackfaults
 import torch
 
 from avgen_policy import checkpoint
-from avgen_policy.builders import build_policy
+from avgen_policy.builders import build_library, build_policy
 from avgen_policy.config import load_config
 from avgen_policy.evaluation import evaluate
 from avgen_sim.episodes import load_split
@@ -54,6 +57,52 @@ def test_nodes_killed_again_and_again_are_restarted_and_no_episode_hangs(
     stackfaults.check_kill_campaign(
         av_wan_checkpoint, tmp_path / "stack", KILLS, seed, 30, SPLIT, INDEX, record_property, ""
     )
+
+
+def test_a_restarted_policy_acts_as_the_policy_from_its_cleared_memory(
+    av_wan_checkpoint: Path, tmp_path: Path, record_property
+) -> None:
+    import random
+
+    max_steps, rng = 40, random.Random(int(os.environ.get("AVGEN_FAULT_SEED", "2023")))
+    watch = stackfaults.EpisodeWatch()
+    args = ["--episodes", "1", "--split", SPLIT, "--start", str(INDEX), "--checkpoint", str(av_wan_checkpoint)]
+    args += ["--no-pictures", "--episode-timeout", "240", "--param", f"sim_node:sim.max_steps={max_steps}"]
+    run = stackfaults.StackRun(args, tmp_path / "stack")
+    try:
+        campaign = stackfaults.kill_campaign(run, watch, ["policy_node"], rng, 15, recover_timeout=90)
+        code = run.finish(300)
+    finally:
+        run.kill()
+        watch.close()
+    assert code == 0 and [k.outcome for k in campaign.kills] == ["survived"], f"{campaign.kills}\n{run.tail()}"
+    (row,) = json.loads((tmp_path / "stack" / "episodes.json").read_text())["rows"]
+    assert row["reason"] in stackfaults.COMPLETED, row
+    episode = replace(load_split(SPLIT)[INDEX], max_steps=max_steps)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # policy_node's default
+    try:
+        cfg = load_config("av_wan", "cpu")
+        library = build_library(cfg)
+
+        def actions(*forget: int) -> str:
+            rows, _, _ = evaluate(
+                str(av_wan_checkpoint), [episode], 1, library, seed=0, progress=False, forget_at=forget
+            )
+            return rows[0]["actions"]
+
+        uninterrupted = actions()
+        matched = next((j for j in range(1, len(uninterrupted)) if actions(j) == row["actions"]), None)
+    finally:
+        torch.set_num_threads(threads)
+    kill = campaign.kills[0]
+    record_property(
+        "fault summary",
+        f"policy restarts: 1 at step {kill.step}: actions = the evaluator's with the memory cleared before decision "
+        f"{matched}; the uninterrupted run's actions {'differ' if uninterrupted != row['actions'] else 'are the same'}",
+    )
+    assert matched is not None, (row["actions"], uninterrupted)
+    assert row["actions"][: kill.step] == uninterrupted[: kill.step]  # before the fault: the same run
 
 
 def test_dropped_duplicated_and_delayed_messages_change_no_action(

@@ -149,13 +149,16 @@ def evaluate(
     policy=None,
     device: str = "cpu",
     goal_greedy: bool = False,
+    forget_at: Sequence[int] = (),
 ) -> tuple[list[dict], dict, str]:
     """Per-episode rows, trajectories (node ids per episode) and the agent kind of ``spec``:
     a checkpoint file, a shipped model name, ``random`` or ``oracle``. A loaded checkpoint's
     network runs on ``device`` (a given ``policy`` stays where it is). ``goal_greedy``: a waypoint
     agent with a goal head walks toward where its head says the sound is
     (:meth:`WaypointEnv.goal_greedy_waypoints`) instead of following its actor: how well the
-    network localises the sound, apart from how it chooses."""
+    network localises the sound, apart from how it chooses. ``forget_at``: decisions (counted
+    from 0 over the run, one env) before which the agent's memory is cleared, as it is for a
+    policy_node restarted mid-episode: what the policy does from that state (the fault tests)."""
     if not episodes:
         raise ValueError("no episodes to evaluate")
     if spec in ("random", "oracle"):
@@ -178,7 +181,9 @@ def evaluate(
             f"{spec}: goal-greedy evaluation needs a waypoint agent with a goal head (model.goal_head)"
         )
     agent = Agent(policy, n, deterministic=config.agent != "av_nav", seed=seed)
-    state = {"obs": None}
+    state = {"obs": None, "decisions": 0}
+    if forget_at and n != 1:
+        raise ValueError("forget_at needs num_envs=1")
 
     def reset_one(e: int, ep: Episode) -> None:
         env.reset_one(e, ep)
@@ -192,6 +197,9 @@ def evaluate(
     def choose(_obs, active):
         if state["obs"] is None:
             state["obs"] = env.observe()
+        if state["decisions"] in forget_at:
+            agent.masks = torch.zeros_like(agent.masks)
+        state["decisions"] += 1
         actions, _, _ = agent.act(state["obs"])
         if goal_greedy:
             with torch.no_grad():
