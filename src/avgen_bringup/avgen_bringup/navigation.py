@@ -9,11 +9,16 @@ published, say) are ignored.
 
 from __future__ import annotations
 
+import math
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
 STATE_RUNNING = 0
 STATE_SUCCEEDED = 1
+MAX_REQUEST_IDS = 1024
+"""Request ids remembered to count a retry's answer once: twice an episode's 500 steps, so real
+episodes count exactly, while a flood of ids (fuzzing, a foreign publisher) keeps about 0.1 MB."""
 
 
 @dataclass
@@ -44,7 +49,7 @@ class EpisodeTracker:
         self.episode_id = episode_id
         self.progress = Progress()
         self.last: Any = None  # the newest EpisodeStatus of this episode
-        self._requests: set[int] = set()
+        self._requests: OrderedDict[int, None] = OrderedDict()  # newest last, at most MAX_REQUEST_IDS
 
     def status(self, msg: Any) -> bool:
         """An EpisodeStatus; returns whether it is news about this episode."""
@@ -61,8 +66,14 @@ class EpisodeTracker:
         """A waypoint of the policy: one decision per request (a retry's answer counts once)."""
         if self.finished:
             return
-        self._requests.add(int(request_id))
-        self.progress.decisions = len(self._requests)
+        rid = int(request_id)
+        if rid in self._requests:
+            self._requests.move_to_end(rid)
+        else:
+            self._requests[rid] = None
+            self.progress.decisions += 1
+            if len(self._requests) > MAX_REQUEST_IDS:
+                self._requests.popitem(last=False)
         self.progress.waypoint = (float(x), float(y))
 
     @property
@@ -87,3 +98,13 @@ class EpisodeTracker:
             episode_id=self.episode_id,
             reason=reason if reason is not None else s.reason,
         )
+
+
+def goal_problem(timeout: float) -> str | None:
+    """Why a FindSound goal cannot run as sent (None: it can). The episode it names is checked by
+    sim_node's reset, which says why it refuses one; the timeout only the navigator reads: NaN
+    used to mean the default silently, Inf a goal that never times out, a negative one the
+    default."""
+    if not (math.isfinite(timeout) and timeout >= 0):
+        return f"timeout must be a finite number of seconds, at least 0 (0: the navigator's default), got {timeout}"
+    return None

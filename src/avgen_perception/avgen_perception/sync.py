@@ -26,6 +26,7 @@ class PoseBuffer:
     tolerance: float = 0.02  # s
     history: float = 5.0  # s of odometry kept
     max_jump: float = 2.0  # m between consecutive poses
+    max_poses: int = 1024  # poses kept whatever their stamps (100 Hz odometry over the history; ~0.15 MB)
     stamps: list[float] = field(default_factory=list)
     poses: list[np.ndarray] = field(default_factory=list)
 
@@ -56,7 +57,7 @@ class PoseBuffer:
         i = bisect.bisect_right(self.stamps, t)
         self.stamps.insert(i, t)
         self.poses.insert(i, pose)
-        while self.stamps and self.stamps[-1] - self.stamps[0] > self.history:
+        while self.stamps and (self.stamps[-1] - self.stamps[0] > self.history or len(self.stamps) > self.max_poses):
             self.stamps.pop(0)
             self.poses.pop(0)
         return jumped
@@ -302,12 +303,19 @@ class DecisionSync:
     episode. Waypoint agents decide when the planner asks (one pending request); a repeated
     request (the planner's retry) gets the cached answer again. AV-NAV decides on every step;
     a step published again (the sim's republish) gets its action again. Inputs older than
-    ``keep_s`` before the newest of their stream are forgotten; a new episode forgets only what is
+    ``keep_s`` before the newest of their stream are forgotten, and past ``max_stamps`` stamps a
+    stream (and the cached answers) forget their oldest: stamps all within ``keep_s`` of each other
+    (fuzzing, time going backwards) must not grow memory; a new episode forgets only what is
     stamped before its start (what of it arrived early is kept)."""
 
-    def __init__(self, waypoints: bool, keep_s: float = 5.0) -> None:
+    MAX_STAMPS = 32
+    """Stamps kept per input stream and of cached answers: at one step a second ``keep_s`` holds
+    about 6; 32 steps of audio (128 KB), occupancy grid (160 KB) and acoustic map (40 KB) are 10 MB."""
+
+    def __init__(self, waypoints: bool, keep_s: float = 5.0, max_stamps: int = MAX_STAMPS) -> None:
         self.waypoints = waypoints
         self.keep_s = keep_s
+        self.max_stamps = max_stamps
         self.streams: dict[str, dict[float, Any]] = {n: {} for n in (WAYPOINT_INPUTS if waypoints else ACTION_INPUTS)}
         self.gate = EpisodeGate()
         self.pending: tuple[int, float, Any] | None = None  # (request id, stamp, request)
@@ -322,6 +330,7 @@ class DecisionSync:
         stream[t] = value
         for old in [k for k in stream if k < t - self.keep_s]:
             del stream[old]
+        _keep_newest(stream, self.max_stamps)
         if self.waypoints:
             return self._waypoint()
         if t in self.actions:
@@ -371,6 +380,7 @@ class DecisionSync:
             self.answers[(decision.request_id, t)] = answer
             for key in [k for k in self.answers if k[1] < t - self.keep_s]:
                 del self.answers[key]
+            _keep_newest(self.answers, self.max_stamps, key=lambda k: k[1])
             self.pending = None
         else:
             self.actions = {t: answer}
@@ -387,6 +397,13 @@ class DecisionSync:
         if t in self.actions or not all(t in s for s in self.streams.values()) or not self.gate.known(t):
             return []
         return [Decision(t, {n: s[t] for n, s in self.streams.items()})]
+
+
+def _keep_newest(entries: dict, limit: int, key: Callable[[Any], float] = float) -> None:
+    """Forget the entries of the oldest stamps (``key`` of a dict key) beyond ``limit``."""
+    if len(entries) > limit:
+        for old in sorted(entries, key=key)[: len(entries) - limit]:
+            del entries[old]
 
 
 class StepSync:

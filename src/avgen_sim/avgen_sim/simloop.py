@@ -32,13 +32,26 @@ class SimConfig:
     sample_rate: int = 16000  # Hz of the binaural audio published on /avgen/audio
     sound_folder: str = ""  # extra sounds (WAV / FLAC / OGG); their ids are paths relative to it
     map_wall_height: float = 2.5  # metres: walls of a map_server map are extruded this high
+    brir_cache: int = 512  # BRIRs kept (with folded spectra 256 KB each at 16 kHz: 128 MB; one episode's poses)
+    audio_cache: int = 512  # rendered audio steps kept (128 KB each at 16 kHz: 64 MB)
 
-    STARTUP_ONLY = ("grid_size", "onset_mode", "sample_rate", "sound_folder", "map_wall_height")
+    STARTUP_ONLY = (
+        "grid_size",
+        "onset_mode",
+        "sample_rate",
+        "sound_folder",
+        "map_wall_height",
+        "brir_cache",
+        "audio_cache",
+    )
     """Fields that shape the scene library, sound bank and renderer built at start-up."""
 
     def __post_init__(self) -> None:
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {self.max_steps}")
+        for name in ("brir_cache", "audio_cache"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
 
 
 @dataclass
@@ -73,7 +86,9 @@ class SimulationLoop:
         self.config = cfg = config or SimConfig()
         self.library = SceneLibrary(nav=NavGraphConfig(grid_size=cfg.grid_size), map_wall_height=cfg.map_wall_height)
         self.bank = SoundBank(cfg.sample_rate, folder=cfg.sound_folder or None)
-        self.audio = AudioRenderer(self.bank, onset_mode=cfg.onset_mode)
+        self.audio = AudioRenderer(
+            self.bank, onset_mode=cfg.onset_mode, brir_cache=cfg.brir_cache, audio_cache=cfg.audio_cache
+        )
         self.env: BatchedNavEnv | None = None
         self.stamp = 0.0  # sim time [s] of the current observation
         self.status = Status()
