@@ -30,6 +30,7 @@ setup(
             "replay = avgen_bringup.replay:main",
             "navigator_node = avgen_bringup.navigator_node:main",
             "monitor = avgen_bringup.monitor:main",
+            "memory_profile = avgen_bringup.memory_profile:main",
         ],
     },
 )
