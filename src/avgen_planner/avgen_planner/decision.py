@@ -6,12 +6,16 @@ waypoint's next action, or - at the start of an episode, when the waypoint was r
 waypoint that answers that request id. A request left unanswered for ``retry_after`` seconds is
 sent again (same id, reason RETRY), so a lost message never stalls the loop. The same stamp
 seen twice (the simulator re-publishing after a timeout) gets the same answer again; older
-stamps are ignored (no acting on stale data).
+stamps are ignored (no acting on stale data) - unless the same older step comes again
+``retry_after`` seconds after it first came: its sender is still at that step, so the newer one
+acted on was not of this run (a mis-stamped or forged message a few seconds ahead, which made the
+planner ignore every real step until sim time caught up: in lockstep with the simulator, never),
+and the loop starts over from it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -48,6 +52,7 @@ class Output:
     stamp: float | None = None
     path: np.ndarray | None = None  # (K, 2) odom positions of the planned path
     note: str = ""
+    warning: str = ""  # for the log (rate-limited by the node)
 
 
 @dataclass
@@ -81,6 +86,7 @@ class DecisionLoop:
         self.last_output: Output | None = None
         self._map: OccupancyMap | None = None
         self._pose: np.ndarray | None = None
+        self._stale: dict[float, float] = {}  # stale stamp -> when it first came (since the last step)
 
     def _request(self, stamp: float, reason: int, occupancy: OccupancyMap, pose: np.ndarray, now: float) -> Output:
         mask = self.planner.navigable_mask(occupancy, tuple(pose))
@@ -94,13 +100,22 @@ class DecisionLoop:
     def on_step(self, stamp: float, occupancy: OccupancyMap, pose: np.ndarray, now: float) -> Output:
         """A new observation (map + pose) at ``stamp``."""
         if self.last_stamp is not None and stamp < self.last_stamp:
-            return Output(note=f"stale stamp {stamp} < {self.last_stamp}: ignored")
+            if not self._sent_again(stamp, now):
+                return Output(note=f"stale stamp {stamp} < {self.last_stamp}: ignored")
+            newer = self.last_stamp
+            self.reset()
+            warning = (
+                f"step {stamp} came again {self.config.retry_after:g} s after a newer step ({newer}) was acted "
+                "on: that one was not of this run; starting over from this step"
+            )
+            return replace(self.on_step(stamp, occupancy, pose, now), warning=warning)
         if self.last_stamp is not None and stamp == self.last_stamp and self.last_output is not None:
             if self.pending is not None:  # still waiting: the request may have been lost
                 self.pending_sent_at = now
                 return Output(request=self.pending, stamp=stamp, note="repeated stamp: request sent again")
             return self.last_output  # the action may have been lost: send it again
         self.last_stamp = stamp
+        self._stale.clear()
         self._map, self._pose = occupancy, np.asarray(pose, dtype=np.float64)
         if not self.active:
             if self.pending is not None:  # a new step while waiting (should not happen in lockstep)
@@ -112,6 +127,15 @@ class DecisionLoop:
             self.last_output = out
             return out
         return self._act(stamp, now)
+
+    MAX_STALE = 64  # stale stamps remembered between two steps (a flood of them must not grow memory)
+
+    def _sent_again(self, stamp: float, now: float) -> bool:
+        """Whether a stale ``stamp`` came first at least ``retry_after`` s ago (it is being re-sent)."""
+        first = self._stale.setdefault(stamp, now)
+        while len(self._stale) > self.MAX_STALE:
+            del self._stale[next(iter(self._stale))]
+        return now - first >= self.config.retry_after
 
     def _act(self, stamp: float, now: float) -> Output:
         step = self.planner.step(self._map, tuple(self._pose))

@@ -127,7 +127,10 @@ class PlannerNode(LifecycleNode):
 
     def act(self, steps: list) -> None:
         for t, occupancy, pose in steps:
-            self.publish(self.loop.on_step(t, occupancy, pose, time.monotonic()))
+            out = self.loop.on_step(t, occupancy, pose, time.monotonic())
+            if out.warning:
+                self.warn(out.warning)
+            self.publish(out)
 
     def on_waypoint(self, msg: Waypoint) -> None:
         try:

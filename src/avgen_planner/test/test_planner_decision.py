@@ -44,6 +44,30 @@ def test_repeated_stamp_resends_older_stamp_is_ignored():
     assert d.on_step(0.0, OccupancyMap(), POSE, now=1.1).action is None
 
 
+def test_a_stale_step_sent_again_after_retry_after_starts_over():
+    """A step stamped a few seconds ahead (mis-stamped, forged) was acted on: the real step, which
+    the sim re-sends while it waits for its action, used to be ignored as stale until sim time
+    caught up - in lockstep, never (found by fuzzing planner_node)."""
+    d = loop(retry_after=1.0)
+    d.on_step(0.0, OccupancyMap(), POSE, now=0.0)
+    d.on_waypoint(1, waypoint_index(2, 0), now=0.0)
+    assert d.on_step(4.3, OccupancyMap(), POSE, now=0.1).action is not None  # ahead: acted on
+    assert d.on_step(1.0, OccupancyMap(), POSE, now=0.2).stamp is None  # stale: ignored
+    assert d.on_step(1.0, OccupancyMap(), POSE, now=0.9).stamp is None  # a late copy: still ignored
+    out = d.on_step(1.0, OccupancyMap(), POSE, now=1.2)  # sent again after retry_after
+    assert out.stamp == 1.0 and out.request.reason == REASON_EPISODE_START and "starting over" in out.warning
+    assert d.on_waypoint(out.request.request_id, waypoint_index(2, 0), now=1.2).action is not None
+    assert not d.on_step(2.0, OccupancyMap(), np.array([1.0, 0.0, 0.0]), now=1.3).warning
+
+
+def test_stale_stamps_remembered_are_bounded():
+    d = loop(retry_after=1.0)
+    d.on_step(1e6, OccupancyMap(), POSE, now=0.0)
+    for i in range(1000):
+        d.on_step(float(i), OccupancyMap(), POSE, now=0.0)
+    assert len(d._stale) == DecisionLoop.MAX_STALE
+
+
 def test_centre_waypoint_is_stop():
     d = loop()
     d.on_step(0.0, OccupancyMap(), POSE, now=0.0)
