@@ -432,8 +432,13 @@ class StepSync:
         return ready
 
     def odom(self, t: float, pose: np.ndarray) -> tuple[bool, list[tuple[float, Any, np.ndarray]]]:
-        """An odometry pose: (whether it jumped, the steps now ready)."""
+        """An odometry pose: (whether it jumped, the steps now ready). A jump starts a new run: a
+        step of the old one still waiting for its status is dropped (it was released whenever a
+        status of its stamp came, however much later: one far in the future then made the planner
+        take every real step for a stale one)."""
         jumped = self.poses.push(t, pose)
+        if jumped:
+            self.deferred = None
         return jumped, self._gated(self.pairing.pose_arrived())
 
     def grid(self, t: float, occupancy: Any) -> list[tuple[float, Any, np.ndarray]]:

@@ -164,3 +164,17 @@ def test_an_odometry_jump_is_reported():
     s.odom(0.0, pose(0.0))
     jumped, _ = s.odom(1.0, pose(5.0))
     assert jumped
+
+
+def test_a_jump_drops_the_step_waiting_for_its_status():
+    """A step of the old run waiting for its status (here one stamped far ahead) is not released
+    when, much later, a status of that stamp comes: acted on, it made every real step stale for the
+    planner (found by fuzzing planner_node)."""
+    s = StepSync()
+    s.episode("a", 0.0, 0, None)
+    s.odom(2.0**31, pose())
+    assert s.grid(2.0**31, "ahead") == []  # its episode is not known yet: deferred
+    jumped, _ = s.odom(1.0, pose())  # time back: a new run
+    assert jumped
+    _, ready = s.episode("a", 2.0**31, 0, None)
+    assert ready == []
