@@ -31,7 +31,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-from avgen_bringup.navigation import EpisodeTracker, Outcome
+from avgen_bringup.navigation import EpisodeTracker, Outcome, goal_problem
 from avgen_msgs.action import FindSound
 from avgen_msgs.msg import EpisodeStatus, Heartbeat, Waypoint
 from avgen_msgs.srv import ResetEpisode
@@ -175,6 +175,9 @@ class NavigatorNode(LifecycleNode):
         self.last_feedback = float("-inf")
         g = goal_handle.request
         try:
+            problem = goal_problem(g.timeout)
+            if problem is not None:
+                return self._finish(goal_handle, None, f"goal refused: {problem}")
             # Waited for, not just checked: a navigator restarted a moment ago may not have
             # discovered sim_node's service yet (every goal then failed at once).
             if not await self._until(self.reset_client.service_is_ready, SERVICE_TIMEOUT):
@@ -236,7 +239,10 @@ class NavigatorNode(LifecycleNode):
             goal_handle.succeed()
         else:
             goal_handle.abort()
-        self.get_logger().info(f"FindSound: {outcome.episode_id or 'no episode'} ended: {outcome.reason}")
+        if outcome.episode_id:
+            self.get_logger().info(f"FindSound: {outcome.episode_id} ended: {outcome.reason}")
+        else:  # refused before an episode started: a flood of bad goals is one line per cause
+            self.warn(f"FindSound: no episode started: {outcome.reason}")
         return result
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
-from avgen_bringup.navigation import EpisodeTracker
+from avgen_bringup.navigation import EpisodeTracker, goal_problem
 
 
 def status(episode_id="test_unheard/0000", step=0, state=0, reason="", **kw):
@@ -49,3 +49,11 @@ def test_result_of_a_stopped_episode_says_why_and_claims_no_success():
     assert (o.success, o.spl, o.reason, o.actions, o.distance_to_goal) == (False, 0.0, "canceled", 12, 4.0)
     nothing = EpisodeTracker("e").outcome("timeout after 5 s")
     assert nothing.reason == "timeout after 5 s" and nothing.actions == 0 and math.isnan(nothing.distance_to_goal)
+
+
+def test_a_goal_whose_timeout_is_not_a_number_of_seconds_is_refused_with_the_reason():
+    """NaN used to mean the default silently, Inf a goal that never times out (found by fuzzing
+    navigator_node); 0 is the navigator's default."""
+    assert goal_problem(0.0) is None and goal_problem(30.0) is None and goal_problem(1e-300) is None
+    for bad in (math.nan, math.inf, -math.inf, -1.0):
+        assert "timeout must be a finite number of seconds" in goal_problem(bad)
