@@ -25,16 +25,27 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from action_msgs.srv import CancelGoal
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import Image
 
 from avgen_common.errors import AvgenError
-from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, EpisodeStatus, Waypoint
+from avgen_msgs.action import FindSound
+from avgen_msgs.msg import (
+    AcousticGrid,
+    BinauralAudio,
+    DecisionRequest,
+    DiscreteAction,
+    EpisodeStatus,
+    Heartbeat,
+    Waypoint,
+)
 from avgen_msgs.srv import ResetEpisode
 from avgen_ros import convert
 
 INT32_MAX, UINT32_MAX = 2**31 - 1, 2**32 - 1
+SAME_SCENE = (0, 11, 22, 33)  # test_unheard episodes in one home: a reset to them builds no new scene
 BAD_FLOATS = (math.nan, math.inf, -math.inf, 1e300, -1e300, 1e-300, 0.0, -0.0)
 
 
@@ -450,3 +461,52 @@ class Corpus:
             "unknown sound": lambda: R(mode=2, sound=self.rng.choice(["nope", "../../etc/passwd", "\u00e9"])),
         }
         return self._pick(mutations, lambda: R(mode=0, split="test_unheard", index=self.rng.randint(0, 5)))
+
+    # -- navigator_node: FindSound goals, cancels, heartbeats -----------------------------------
+    def find_sound_goal(self, timeout: float = 0.0) -> tuple[str, FindSound.Goal]:
+        """A goal as ``ros2 action send_goal`` sends it. Malformed fields are refused (by the
+        navigator or the sim's reset) with a reason; "timeout tiny" starts a real episode that
+        times out at once (it is stopped again)."""
+        G = FindSound.Goal
+        benchmark = dict(mode=0, split="test_unheard")
+        mutations = {
+            "mode out of range": lambda: G(mode=self.rng.randint(3, 255), split="test_unheard"),
+            "unknown split": lambda: G(  # "\x00" is "" on the wire: a random episode, timed out at once
+                mode=self.rng.choice([0, 1]), split=self.rng.choice(["nope", "../x", "\x00"]), timeout=1e-300
+            ),
+            "index out of range": lambda: G(**benchmark, index=self.rng.choice([1000, 10**6, UINT32_MAX])),
+            "missing map": lambda: G(mode=2, map_yaml=self.rng.choice(["/nonexistent.yaml", "/dev/null", "/"])),
+            "unknown sound": lambda: G(mode=2, sound=self.rng.choice(["nope", "../../etc/passwd", "\u00e9"])),
+            "huge strings": lambda: G(mode=0, split="x" * 100_000, sound="\u00e9" * 10_000),
+            "timeout NaN or Inf": lambda: G(**benchmark, timeout=self.rng.choice([math.nan, math.inf, -math.inf])),
+            "timeout negative": lambda: G(**benchmark, timeout=self.rng.choice([-1.0, -1e300, -1e-300])),
+            "timeout tiny": lambda: G(**benchmark, index=self.rng.choice(SAME_SCENE), timeout=1e-300),
+        }
+        return self._pick(mutations, lambda: G(**benchmark, index=self.rng.choice(SAME_SCENE), timeout=timeout))
+
+    def cancel_request(self) -> tuple[str, CancelGoal.Request]:
+        """A cancel of a goal nobody sent (random UUIDs, odd stamps); never the all-zero UUID
+        with a stamp, which means "every goal accepted before it" and is a valid cancel."""
+        msg = CancelGoal.Request()
+        msg.goal_info.goal_id.uuid = [self.rng.randrange(1, 256) for _ in range(16)]
+        msg.goal_info.stamp = self.stamp()
+        return "unknown goal", msg
+
+    def heartbeat(self) -> tuple[str, Heartbeat]:
+        """Heartbeats of no node, of nodes that are not there, and sim_node's counting from 0
+        again or from far ahead (the navigator reads a restart of sim_node from them)."""
+
+        def make(**fields) -> Heartbeat:
+            msg = Heartbeat(node="/sim_node", state=3, sequence=self.rng.randrange(0, 100))
+            msg.header.stamp = self.stamp()
+            for k, v in fields.items():
+                setattr(msg, k, v)
+            return msg
+
+        mutations = {
+            "sequence jumps": lambda: make(sequence=self.rng.choice([0, UINT32_MAX, 2**31])),
+            "state out of range": lambda: make(state=self.rng.randint(5, 255)),
+            "unknown node": lambda: make(node=self.rng.choice(["", "/x" * 5000, "sim_node", "/\u00e9"])),
+            "huge message": lambda: make(message="x" * self.rng.choice([10_000, 1_000_000])),
+        }
+        return self._pick(mutations, make)

@@ -6,7 +6,11 @@ enums and indices, stamps backwards and far in the future, odometry jumps).
   or refuse it with an AvgenError naming the reason, never another exception.
 - Over DDS, the nodes run as a user runs them: after a burst they are alive, logged no traceback,
   their warnings are rate-limited (a few lines per cause, with the count of the repeats), and a
-  valid step sent afterwards is still processed (the map equals the core's) on time.
+  valid input sent afterwards is still processed on time: occupancy_node and acoustic_node map a
+  valid step as their cores do, planner_node answers a valid waypoint with the core's action and
+  a plan, policy_node decides on a valid step as its core does, sim_node resets and steps on
+  valid requests, navigator_node runs a valid FindSound goal to the episode's own end. The last
+  four share one process each for all their cases (fuzz_graph.py), started with the module.
 
 The quick variants run in ``make test``; the ``faults``-marked ones send thousands per node.
 """
@@ -16,20 +20,27 @@ from __future__ import annotations
 import re
 import time
 from collections import Counter
+from collections.abc import Iterator
 
 import fuzz
 import fuzz_handlers as handlers
 import numpy as np
 import pytest
-from fuzz import Corpus, run_core
+from fuzz import SAME_SCENE, Corpus, run_core
+from fuzz_graph import ABORTED, SUCCEEDED, FuzzGraph, stamp_of
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph import NodeProcess, Probe
 from sensor_msgs.msg import Image
+from std_srvs.srv import Trigger
 
-from avgen_msgs.msg import AcousticGrid, BinauralAudio, EpisodeStatus
+from avgen_msgs.action import FindSound
+from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, EpisodeStatus
+from avgen_msgs.srv import ResetEpisode
 from avgen_perception.acoustic_map import AcousticMap
 from avgen_perception.occupancy import OccupancyMap
+from avgen_planner.decision import REASON_EPISODE_START, DecisionLoop
+from avgen_planner.planner import STOP_INDEX
 from avgen_ros import convert, qos
 from avgen_ros.node import warning_cause
 
@@ -223,6 +234,300 @@ def test_perception_nodes_survive_a_fuzz_burst(tmp_path) -> None:
 @pytest.mark.faults
 def test_perception_nodes_survive_a_long_fuzz_run(tmp_path) -> None:
     fuzz_perception(tmp_path, steps=500)
+
+
+# -- planner_node, policy_node, sim_node, navigator_node over DDS -------------------------------
+@pytest.fixture(scope="module", autouse=True)
+def graph(request: pytest.FixtureRequest, tmp_path_factory) -> Iterator[FuzzGraph | None]:
+    """One process of each node type for all of this module's cases that use it, started together
+    when the module starts (their start-up, ~15 s on a busy machine, is most of the cost: it
+    overlaps the in-process cases) and stopped with the module; None when no selected case
+    uses it."""
+    used = [
+        item
+        for item in request.session.items
+        if item.module is request.module and "graph" in item.fixturenames and not item.get_closest_marker("skip")
+    ]
+    if not used:
+        yield None
+        return
+    g = FuzzGraph(tmp_path_factory.mktemp("fuzz_graph"))
+    try:
+        yield g
+    finally:
+        g.close()
+
+
+def first_navigable(request: DecisionRequest) -> int:
+    """The waypoint a policy could pick: the first navigable cell that is not STOP (else STOP)."""
+    return next((i for i, ok in enumerate(request.navigable) if ok and i != STOP_INDEX), STOP_INDEX)
+
+
+def fuzz_planner(graph: FuzzGraph, steps: int, per_step: int = 2) -> None:
+    d = graph.driver("planner_node")
+    c = Corpus(seed=11, valid_share=0.0, huge_share=0.02)
+    sent, start, latencies = 0, time.monotonic(), []
+    t0 = c.t + 0.5  # the valid steps' stamps are the fuzz stream's + 0.5: they never collide
+
+    def answers(request: DecisionRequest) -> None:
+        """Malformed answers to the pending request, before the valid one."""
+        nonlocal sent
+        for _ in range(per_step):
+            msg = c.waypoint(request.request_id)[1]
+            msg.request_id = request.request_id if c.rng.random() < 0.7 else msg.request_id
+            d.waypoint.publish(msg)
+            sent += 1
+
+    def status(t: float, episode_id: str = "valid/0", first: float = t0) -> EpisodeStatus:
+        msg = EpisodeStatus(episode_id=episode_id, step=round(t - first), max_steps=10**6)
+        msg.header.stamp = convert.stamp(t)
+        return msg
+
+    d.valid_step(c, t0, c.pose, status(t0), first_navigable, timeout=30.0)
+    request_id = d.requests.items[-1].request_id if d.requests.items else 1
+    for _ in range(steps):
+        for _ in range(per_step):  # at most the subscriptions' depth per topic
+            d.occupancy.publish(c.occupancy()[1])
+            d.odom.publish(c.odom()[1])
+            d.waypoint.publish(c.waypoint(request_id)[1])
+            sent += 3
+        if c.rng.random() < 0.2:
+            d.episode.publish(c.episode_status()[1])
+            sent += 1
+        c.step()
+        t1 = time.monotonic()
+        request, _, _ = d.valid_step(c, c.t + 0.5, c.pose, status(c.t + 0.5), first_navigable, answers)
+        latencies.append(time.monotonic() - t1)
+        request_id = request.request_id if request is not None else request_id
+    # After the burst, a new episode: the planner asks for a waypoint and answers it with what the
+    # core computes on the same map, pose and waypoint.
+    t = c.t + 1000.5
+    pose = np.zeros(3)
+    request, index, action = d.valid_step(c, t, pose, status(t, "valid/after", t), first_navigable)
+    assert request is not None and request.reason == REASON_EPISODE_START, request
+    assert d.probe.spin_until(lambda: bool(d.plans.stamped(t)), 5.0), "no plan for the valid waypoint"
+    assert graph.alive("planner_node")
+    fuzz.record("planner_node (DDS)", sent, 0)
+    grid = c.occupancy_valid(t)
+    core = DecisionLoop()
+    occupancy = OccupancyMap.from_grid_values(
+        convert.msg_to_occupancy(grid), grid.info.resolution, convert.grid_origin(grid)
+    )
+    asked = core.on_step(t, occupancy, pose, 0.0)
+    assert list(asked.request.navigable) == list(request.navigable)
+    assert action.action == core.on_waypoint(asked.request.request_id, index, 0.0).action
+    print(f"planner_node DDS: {sent} fuzzed in {time.monotonic() - start:.1f} s, valid step p50 "
+          f"{np.median(latencies):.3f} s")  # fmt: skip
+    log = graph.log("planner_node")
+    assert_rate_limited(log, graph.seconds())
+    assert "occupancy grid dropped" in log and "waypoint dropped" in log and "odometry dropped" in log
+    assert max(latencies) < 10.0
+
+
+def fuzz_policy(graph: FuzzGraph, steps: int, per_step: int = 2) -> None:
+    from avgen_policy.runner import PolicyRunner
+
+    d = graph.driver("policy_node")
+    c = Corpus(seed=13, valid_share=0.0, huge_share=0.02)
+    sent, start, latencies = 0, time.monotonic(), []
+    first = c.t + 0.5
+    d.valid_step(c, first, 1, "valid/0", 0, timeout=30.0)
+    for i in range(steps):
+        for _ in range(per_step):
+            for pub, make in (
+                (d.audio, c.audio), (d.odom, c.odom), (d.occupancy, c.occupancy), (d.acoustic, c.acoustic),
+            ):  # fmt: skip
+                pub.publish(make()[1])
+                sent += 1
+        for pub, make, share in ((d.request, c.decision_request, 0.5), (d.episode, c.episode_status, 0.2)):
+            if c.rng.random() < share:
+                pub.publish(make()[1])
+                sent += 1
+        c.step()
+        t1 = time.monotonic()
+        d.valid_step(c, c.t + 0.5, 2 + i, "valid/0", round(c.t + 0.5 - first))
+        latencies.append(time.monotonic() - t1)
+    # After the burst, the first decision of a new episode: the waypoint the core decides.
+    t = c.t + 1000.5
+    answer = d.valid_step(c, t, 10**6, "valid/after", 0)
+    assert graph.alive("policy_node")
+    fuzz.record("policy_node (DDS)", sent, 0)
+    runner = PolicyRunner("av_gen")
+    grid, acoustic = c.occupancy_valid(t), c.acoustic_valid(t)
+    occupancy = OccupancyMap.from_grid_values(
+        convert.msg_to_occupancy(grid), grid.info.resolution, convert.grid_origin(grid)
+    )
+    pose = convert.odom_to_pose(c.odom_valid(t))
+    obs = runner.observation(
+        convert.msg_to_audio(c.audio_valid(t), 16000), pose, occupancy, convert.msg_to_acoustic(acoustic),
+        acoustic.info.resolution, np.ones(81, bool),
+    )  # fmt: skip
+    assert answer.index == runner.decide(obs, pose).index
+    print(f"policy_node DDS: {sent} fuzzed in {time.monotonic() - start:.1f} s, valid step p50 "
+          f"{np.median(latencies):.3f} s")  # fmt: skip
+    log = graph.log("policy_node")
+    assert_rate_limited(log, graph.seconds())
+    assert "audio dropped" in log and "acoustic map dropped" in log and "occupancy grid dropped" in log
+    assert max(latencies) < 10.0
+
+
+def fuzz_sim(graph: FuzzGraph, rounds: int) -> None:
+    d = graph.driver("sim_node")
+    c = Corpus(seed=17, valid_share=0.0)
+    sent, start, latencies, answers = 0, time.monotonic(), [], Counter()
+    episodes = iter(range(10**6))
+
+    def valid_reset() -> str:
+        r = d.reset(ResetEpisode.Request(mode=0, split="test_unheard", index=SAME_SCENE[next(episodes) % 4]))
+        assert r.success, r.message
+        assert d.probe.spin_until(lambda: d.current(r.episode_id) is not None, 10.0), "no status after a reset"
+        return r.episode_id
+
+    episode = valid_reset()
+    for _ in range(rounds):
+        status = d.current(episode)
+        c.t = stamp_of(status)  # the fuzz's "current" stamp is the sim's
+        for _ in range(8):
+            d.action.publish(c.action()[1])
+            sent += 1
+        resets = [c.reset_request()[1] for _ in range(3)]
+        calls = [d.reset_client.call_async(r) for r in resets]
+        if c.rng.random() < 0.1:
+            calls.append(d.stop_client.call_async(Trigger.Request()))
+        sent += len(calls)
+        assert d.probe.spin_until(lambda calls=calls: all(f.done() for f in calls), 30.0), (
+            "sim_node answered no service call"
+        )
+        for f, req in zip(calls, [*resets, None], strict=False):
+            r = f.result()
+            assert r.message, r
+            if req is not None:  # every fuzzed reset is malformed, but a string ends at a NUL on the wire
+                assert not r.success or "\x00" in req.split + req.map_yaml + req.sound, (req, r)
+                answers[warning_cause(r.message)] += 1
+        status = d.current(episode)
+        if status.state != EpisodeStatus.STATE_RUNNING:  # stopped (or ended by a fuzzed action)
+            episode = valid_reset()
+            continue
+        # A valid action at the current step: the sim steps (a fuzzed one may have stepped first).
+        t1, s = time.monotonic(), stamp_of(status)
+        msg = DiscreteAction(action=DiscreteAction.TURN_LEFT)
+        msg.header.stamp = convert.stamp(s)
+        d.action.publish(msg)
+        assert d.probe.spin_until(lambda e=episode, s=s: stamp_of(d.current(e)) > s, 10.0), "the sim did not step"
+        latencies.append(time.monotonic() - t1)
+    # After the burst: a valid reset starts an episode and a valid action is applied to it.
+    episode = valid_reset()
+    s = stamp_of(d.current(episode))
+    msg = DiscreteAction(action=DiscreteAction.TURN_RIGHT)
+    msg.header.stamp = convert.stamp(s)
+    d.action.publish(msg)
+    assert d.probe.spin_until(lambda: d.current(episode).step == 1, 10.0)
+    assert list(d.current(episode).actions) == [DiscreteAction.TURN_RIGHT]
+    assert graph.alive("sim_node")
+    fuzz.record("sim_node (DDS)", sent, 0)
+    print(f"sim_node DDS: {sent} fuzzed in {time.monotonic() - start:.1f} s, reset answers {dict(answers)}")
+    log = graph.log("sim_node")
+    assert_rate_limited(log, graph.seconds())
+    assert "reset refused" in log and "action dropped" in log
+    assert not latencies or max(latencies) < 10.0
+
+
+def fuzz_navigator(graph: FuzzGraph, goals: int) -> None:
+    d = graph.driver("navigator_node")
+    c = Corpus(seed=19, valid_share=0.0)
+    valid = Corpus(seed=19, valid_share=1.0)
+    sent, start, outcomes = 0, time.monotonic(), Counter()
+    for i in range(goals):
+        cause, goal = (valid if i % 4 == 1 else c).find_sound_goal(timeout=30.0)
+        handle = d.send(goal)
+        sent += 1
+        if not handle.accepted:  # only while one runs: none does now
+            raise AssertionError(f"goal {cause} rejected while none ran")
+        if cause in ("valid",):
+            episode = f"test_unheard/{goal.index:04d}"
+            assert d.probe.spin_until(lambda e=episode: d.sim.current(e) is not None, 20.0), "the goal started nothing"
+            second = d.send(c.find_sound_goal()[1])  # one goal at a time: a second one is rejected
+            sent += 1
+            assert not second.accepted
+            if c.rng.random() < 0.5:
+                status, result = d.finish(handle, episode)
+            else:
+                cancel = handle.cancel_goal_async()
+                assert d.probe.spin_until(cancel.done, 10.0)
+                status, result = d.result(handle)
+        else:
+            status, result = d.result(handle)
+            assert status == ABORTED, (cause, status, result)
+            refused = "goal refused" if cause.startswith("timeout") and cause != "timeout tiny" else "reset failed"
+            assert result.reason.startswith(refused) or "\x00" in goal.split or cause == "timeout tiny", result
+        assert result.reason, (cause, result)
+        outcomes[(cause, warning_cause(result.reason))] += 1
+        for _ in range(3):  # cancels of goals nobody sent, statuses and waypoints of no goal
+            future = d.cancel.call_async(c.cancel_request()[1])
+            assert d.probe.spin_until(future.done, 10.0), "no answer to a cancel"
+            assert not future.result().goals_canceling, future.result()
+            d.episode.publish(c.episode_status()[1])
+            d.waypoint.publish(c.waypoint()[1])
+            d.heartbeat.publish(c.heartbeat()[1])
+            sent += 4
+    # After the burst: a valid goal is accepted and ends with the episode's own reason.
+    d.wait_for_sim_heartbeats()
+    handle = d.send(FindSound.Goal(mode=0, split="test_unheard", index=44, timeout=60.0))
+    assert handle.accepted
+    status, result = d.finish(handle, "test_unheard/0044")
+    assert status in (SUCCEEDED, ABORTED) and result.reason in ("success", "wrong_stop"), result
+    assert graph.alive("navigator_node") and graph.alive("sim_node")
+    fuzz.record("navigator_node (DDS)", sent, 0)
+    print(f"navigator_node DDS: {sent} fuzzed in {time.monotonic() - start:.1f} s")
+    for (cause, reason), n in sorted(outcomes.items()):
+        print(f"  {n:4d} {cause}: {reason}")
+    log = graph.log("navigator_node")
+    assert_rate_limited(log, graph.seconds())
+    assert "one is running" in log
+
+
+@pytest.mark.dds
+def test_planner_node_survives_a_fuzz_burst(graph) -> None:
+    fuzz_planner(graph, steps=30)
+
+
+@pytest.mark.dds
+def test_policy_node_survives_a_fuzz_burst(graph) -> None:
+    fuzz_policy(graph, steps=30)
+
+
+@pytest.mark.dds
+def test_sim_node_survives_a_fuzz_burst(graph) -> None:
+    fuzz_sim(graph, rounds=15)
+
+
+@pytest.mark.dds
+def test_navigator_node_survives_a_fuzz_burst(graph) -> None:
+    fuzz_navigator(graph, goals=12)
+
+
+@pytest.mark.dds
+@pytest.mark.faults
+def test_planner_node_survives_a_long_fuzz_run(graph) -> None:
+    fuzz_planner(graph, steps=400)
+
+
+@pytest.mark.dds
+@pytest.mark.faults
+def test_policy_node_survives_a_long_fuzz_run(graph) -> None:
+    fuzz_policy(graph, steps=400)
+
+
+@pytest.mark.dds
+@pytest.mark.faults
+def test_sim_node_survives_a_long_fuzz_run(graph) -> None:
+    fuzz_sim(graph, rounds=300)
+
+
+@pytest.mark.dds
+@pytest.mark.faults
+def test_navigator_node_survives_a_long_fuzz_run(graph) -> None:
+    fuzz_navigator(graph, goals=250)
 
 
 def test_summary_line(request: pytest.FixtureRequest) -> None:
