@@ -59,10 +59,12 @@ def test_nodes_killed_again_and_again_are_restarted_and_no_episode_hangs(
     )
 
 
-def test_a_restarted_policy_acts_as_the_policy_from_its_cleared_memory(
-    av_wan_checkpoint: Path, tmp_path: Path, record_property
-) -> None:
+def test_a_restarted_policy_acts_as_the_policy_from_its_cleared_memory(tmp_path: Path, record_property) -> None:
+    """With the shipped, trained AV-WaN: the untrained seeded one's actions do not depend on its
+    memory (clearing it changes nothing), so it could not tell a restart from no fault."""
     import random
+
+    av_wan_checkpoint = "av_wan"
 
     max_steps, rng = 40, random.Random(int(os.environ.get("AVGEN_FAULT_SEED", "2023")))
     watch = stackfaults.EpisodeWatch()
