@@ -171,7 +171,10 @@ def graph_state() -> str:
     out = []
     for args in (
         ["run", "avgen_bringup", "monitor", "--once", "--nodes", "6", "--timeout", "10"],
-        *(["topic", "info", "-v", t] for t in ("/avgen/occupancy", "/odom", "/avgen/action", "/avgen/waypoint")),
+        *(  # --no-daemon: a daemon started here would outlive the test
+            ["topic", "info", "-v", "--no-daemon", t]
+            for t in ("/avgen/occupancy", "/odom", "/avgen/action", "/avgen/waypoint")
+        ),
     ):
         try:
             r = subprocess.run([str(ROS2), *args], capture_output=True, text=True, timeout=40)
