@@ -477,7 +477,14 @@ BAG_CASES = [
         read_replay,
         "cannot be decoded",
     ),
-    Case("replay: truncated MCAP", lambda d: _rewrite(_chatter(d), lambda b: b[: len(b) // 2]), read_replay, "reindex"),
+    # replay reads an unclosed bag up to its last complete chunk (a killed recorder's); this one
+    # then has none of the stack's topics
+    Case(
+        "replay: truncated MCAP",
+        lambda d: _rewrite(_chatter(d), lambda b: b[: len(b) // 2]),
+        read_replay,
+        "has no /avgen/audio",
+    ),
 ]
 
 

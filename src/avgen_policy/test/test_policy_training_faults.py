@@ -159,12 +159,19 @@ def _checkpoint_update(out: Path, seen: tuple | None) -> tuple[int | None, tuple
     return int(_load(out / "last.pt")["update"]), key  # renamed into place whole: never a torn read
 
 
-def uninterrupted(out: Path, updates: int, nproc: int) -> float:
-    """The reference run; returns its seconds per update (what the kills' offsets scale by)."""
+def _last_logged(out: Path) -> int:
+    """The last update train.csv holds a whole row of (0 before the first)."""
+    try:
+        rows = _rows(out / "train.csv")
+    except FileNotFoundError:
+        return 0
+    return max((int(r["update"]) for r in rows if r.get("update", "").isdigit()), default=0)
+
+
+def uninterrupted(out: Path, updates: int, nproc: int) -> None:
+    """The reference run."""
     r = subprocess.run([*ROS2_RUN, *_args(out, updates, nproc, False)], capture_output=True, text=True, timeout=WAIT_S)
     assert r.returncode == 0, r.stderr[-3000:]
-    elapsed = [float(row["elapsed_s"]) for row in _rows(out / "train.csv")]
-    return max(0.05, (elapsed[-1] - elapsed[0]) / max(1, len(elapsed) - 1))
 
 
 @dataclass
@@ -216,12 +223,11 @@ def with_kills(
     nproc: int,
     kills: int,
     seed: int,
-    update_s: float,
     scratch: Path,
     start: Kills | None = None,
 ) -> Kills:
-    """Run to the end, SIGKILLing ``kills`` times: each after a new checkpoint plus a seeded random
-    fraction of a checkpoint interval. With ``start`` the run exists already (resumed first)."""
+    """Run to the end, SIGKILLing ``kills`` times: each after a new checkpoint, at once or once a
+    seeded number of rows past it are logged. With ``start`` the run exists already (resumed first)."""
     rng = random.Random(seed)
     done = start or Kills()
     log = scratch / "stderr.txt"
@@ -248,7 +254,14 @@ def with_kills(
                 time.sleep(POLL_S)
                 new, seen = _checkpoint_update(out, seen)
                 update = new if new is not None else update
-            time.sleep(rng.uniform(0.0, 1.0) * EVERY * update_s)
+            # A seeded point of progress, not of wall time (a machine busier in the reference run
+            # than in this one made a timed offset overshoot the end of the run): right after the
+            # checkpoint, or once rows past it are logged, which the resume must then drop.
+            past = target + rng.randrange(EVERY)
+            while _last_logged(out) < past:
+                assert proc.poll() is None, f"the training ended (exit {proc.returncode}): {log.read_text()[-3000:]}"
+                assert time.monotonic() < deadline, f"no row of update {past}"
+                time.sleep(POLL_S)
             victim = "train" if nproc == 1 or done.kills == 0 else rng.choice(["train", "train", "rank 0", "rank 1"])
             pid = trainer if victim == "train" else workers[int(victim[-1])]
             tree = [trainer, *_descendants(trainer)]
@@ -342,14 +355,14 @@ def test_kills_mid_checkpoint_and_mid_run_resume_to_the_uninterrupted_run(tmp_pa
     """The quick variant (in ``make test``): a kill inside a checkpoint write, then one at a seeded
     random point; the resumed run ends on the uninterrupted run's schedule and near its weights."""
     updates = 8
-    update_s = uninterrupted(tmp_path / "ref", updates, 1)
+    uninterrupted(tmp_path / "ref", updates, 1)
     run = tmp_path / "run"
     r = faulty_save(run, updates, at=3, mode="torn")  # saves: last.pt@2, best.pt@3, last.pt@4 (torn)
     assert r.returncode == -signal.SIGKILL, r.stderr[-3000:]
     torn = list(run.glob("last.pt*.tmp"))
     assert len(torn) == 1 and torn[0].stat().st_size > 0
     assert int(_load(run / "last.pt")["update"]) == 2  # the complete checkpoint before the torn one
-    kills = with_kills(run, updates, 1, 2, seed=0, update_s=update_s, scratch=tmp_path, start=Kills(kills=1))
+    kills = with_kills(run, updates, 1, 2, seed=0, scratch=tmp_path, start=Kills(kills=1))
     delta, _ = compare(tmp_path / "ref", run, kills, updates)
     assert kills.resumed_from[0] == 2
     _summary(record_property, kills.kills, delta)
@@ -364,13 +377,13 @@ def test_ten_kills_across_one_and_two_process_runs(tmp_path: Path, record_proper
     deltas, total = [], 0
     for nproc, updates, kills in ((1, 28, 7), (2, 20, 4)):  # room for kills that land late
         ref, run = tmp_path / f"ref{nproc}", tmp_path / f"run{nproc}"
-        update_s = uninterrupted(ref, updates, nproc)
+        uninterrupted(ref, updates, nproc)
         start = None
         if nproc == 1:
             r = faulty_save(run, updates, at=3, mode="torn")
             assert r.returncode == -signal.SIGKILL, r.stderr[-3000:]
             start = Kills(kills=1)
-        done = with_kills(run, updates, nproc, kills, seed=nproc, update_s=update_s, scratch=tmp_path, start=start)
+        done = with_kills(run, updates, nproc, kills, seed=nproc, scratch=tmp_path, start=start)
         assert done.kills == kills and (nproc == 1 or done.victims[0] == "train")
         deltas.append(compare(ref, run, done, updates)[0])
         total += done.kills
