@@ -188,7 +188,12 @@ class SofaHRTF:
             ir = signal.resample_poly(ir, sample_rate // g, int(rate) // g, axis=2)
         # Remove the common onset so the file's measurement distance does not add a delay.
         onset = int(np.argmax(np.abs(ir).max(axis=(0, 1)) > 0.05 * np.abs(ir).max()))
-        self.ir = ir[:, :, max(0, onset - FRAC_TAPS) :]
+        ir = ir[:, :, max(0, onset - FRAC_TAPS) :]
+        # Diffuse-field level: the mean HRIR energy over directions and ears is 1, as a unit impulse
+        # (the spherical head's, about): the reverberant tail is added after the head model, so an
+        # HRIR set measured at its own gain would move the direct-to-reverberant ratio (MIT KEMAR's
+        # put the direct sound about 7 dB lower against the tail; localisation_probe).
+        self.ir = ir / np.sqrt(np.mean(np.sum(ir**2, axis=2)))
         self.directions = dirs
         self.path = path
 

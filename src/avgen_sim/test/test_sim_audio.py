@@ -17,6 +17,7 @@ from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import load_split
 from avgen_sim.errors import SoundError
 from avgen_sim.features import block_mean, intensity, spectrogram, stft_magnitude
+from avgen_sim.hrtf import SofaHRTF
 from avgen_sim.scene import WALL, Room, Scene
 from avgen_sim.world import SceneLibrary
 
@@ -229,11 +230,11 @@ def test_empty_or_missing_sound_folder(tmp_path):
         sounds.load_sound_folder(tmp_path / "none")
 
 
-def write_sofa(path, convention: str = "SimpleFreeFieldHRIR") -> None:
+def write_sofa(path, convention: str = "SimpleFreeFieldHRIR", gain: float = 1.0) -> None:
     """A minimal SOFA file: two measured directions (left, right) with pure-delay HRIRs."""
     ir = np.zeros((2, 2, 64))
-    ir[0, 0, 10], ir[0, 1, 14] = 1.0, 0.5  # source on the left: left ear first and louder
-    ir[1, 0, 14], ir[1, 1, 10] = 0.5, 1.0
+    ir[0, 0, 10], ir[0, 1, 14] = gain, 0.5 * gain  # source on the left: left ear first and louder
+    ir[1, 0, 14], ir[1, 1, 10] = 0.5 * gain, gain
     with h5py.File(path, "w") as f:
         f.attrs["Conventions"] = "SOFA"
         f.attrs["SOFAConventions"] = convention
@@ -251,6 +252,20 @@ def test_measured_hrtf_from_sofa(tmp_path):
     left_source = model.brir((0.0, 3.0), (0.0, 0.0), 0.0).data
     assert np.argmax(np.abs(left_source[0])) + 4 == np.argmax(np.abs(left_source[1]))
     assert np.abs(left_source[0]).max() == pytest.approx(2 * np.abs(left_source[1]).max(), rel=0.05)
+
+
+def test_a_measured_hrtf_is_heard_at_the_diffuse_field_level_whatever_its_files_gain(tmp_path):
+    # The reverberant tail is added after the head model: an HRIR set at its own gain would move the
+    # direct-to-reverberant ratio, so the set is scaled to a mean energy of 1 over directions and ears.
+    room = room_scene()
+    brirs = []
+    for gain in (1.0, 0.05):
+        write_sofa(tmp_path / f"g{gain}.sofa", gain=gain)
+        model = BRIRModel(room, AcousticConfig(sofa_path=str(tmp_path / f"g{gain}.sofa")))
+        brirs.append(model.brir((1.0, 1.0), (3.0, 2.0), 0.0).data)
+    np.testing.assert_allclose(brirs[1], brirs[0], rtol=1e-5, atol=1e-7)
+    head = SofaHRTF(tmp_path / "g0.05.sofa", 16000)
+    assert np.mean(np.sum(head.ir**2, axis=2)) == pytest.approx(1.0)
 
 
 def test_sofa_of_the_wrong_convention_is_a_clear_error(tmp_path):
