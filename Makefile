@@ -2,9 +2,11 @@
 SHELL := /bin/bash
 RUN := tools/run
 # Test workers (pytest-xdist): one per core of the 2-core machines this targets. Each test file runs
-# whole on one worker (module fixtures are built once); TEST_WORKERS=0 runs in this process.
+# whole on one worker (module fixtures are built once); TEST_WORKERS=0 runs in this process. Files go
+# out in conftest's order, longest first (xdist's default sends the files with the most tests first,
+# which left the one-test smoke training, a third of the suite, to run alone at the end).
 TEST_WORKERS ?= 2
-PYTEST := $(RUN) python -m pytest $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile)
+PYTEST := $(RUN) python -m pytest $(if $(filter 0,$(TEST_WORKERS)),,-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder)
 
 .PHONY: help setup build test test-slow test-faults demo benchmark lint format clean
 

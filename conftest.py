@@ -50,12 +50,19 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 # The longest files of ``make test`` (the smoke training is about a third of the whole): they start
 # first, so that the two workers finish together instead of one running them at the end alone.
-LONGEST_FIRST = (
+LONGEST_FIRST = (  # by their call durations in a clean-clone `make test` (its --durations list)
     "test_policy_smoke.py",
-    "test_policy_smoke_frozen.py",
+    "test_policy_cli.py",
     "test_stack.py",
-    "test_sim_episodes.py",
+    "test_policy_smoke_frozen.py",
+    "test_policy_training_faults.py",
+    "test_policy_torchrun.py",
+    "test_fuzz_messages.py",
     "test_replay.py",
+    "test_ros2_bag.py",
+    "test_sim_episodes.py",
+    "test_sim_tools.py",
+    "test_policy_kernels.py",
 )
 
 

@@ -140,4 +140,8 @@ def test_an_instrumented_run_trains_the_same_and_covers_every_stage(name: str, t
     assert (trainer.env, "step") in wrapped and (trainer.env.core, "depth") in wrapped and len(wrapped) >= 8
     clock.restore()
     assert not any(method in vars(obj) for obj, method in wrapped)  # every object has its class's methods again
-    assert np.isfinite(float(timed[-1]["reward"]))
+    last = timed[-1]
+    assert np.isfinite(float(last["policy_loss"]))
+    # The reward is the mean over ended episodes: AV-NAV's oracle, acting in the first updates of its
+    # cpu preset, has not reached a goal within 8 low-level steps.
+    assert np.isfinite(float(last["reward"])) or int(last["episodes"]) == 0
