@@ -149,8 +149,9 @@ def imitation_text(cfg: dict) -> str:
     if not im.get("updates"):
         return "- imitation: none (pure PPO, as the thesis)"
     span = im.get("beta_updates") or im["updates"]
+    oracle = "the shortest-path actions" if cfg.get("agent") == "av_nav" else "the geodesic waypoint oracle"
     return (
-        f"- imitation (DAgger on the geodesic waypoint oracle, `avgen_policy.imitation`): the first {im['updates']} "
+        f"- imitation (DAgger on {oracle}, `avgen_policy.imitation`): the first {im['updates']} "
         f"updates; the oracle acts with probability beta, {im['beta_start']:g} -> {im['beta_end']:g} over {span} "
         "updates; PPO from then on"
     )
