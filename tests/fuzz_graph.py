@@ -12,6 +12,7 @@ condition with a timeout.
 from __future__ import annotations
 
 import itertools
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -95,6 +96,10 @@ class FuzzGraph:
     def __init__(self, log_dir: Path) -> None:
         off = ("-p", "use_sim_time:=false")
         self.started = time.monotonic()
+        # The tests read the nodes' warnings while they run: their logs unbuffered (the suite buffers
+        # them, and a warning could sit in a node's buffer when its log was read).
+        buffered = os.environ.get("RCUTILS_LOGGING_BUFFERED_STREAM")
+        os.environ["RCUTILS_LOGGING_BUFFERED_STREAM"] = "0"
         self.procs = {
             "planner_node": NodeProcess(
                 "avgen_planner", "planner_node", *off, "-p", "decision.retry_after:=1.0",
@@ -112,6 +117,10 @@ class FuzzGraph:
                 "avgen_bringup", "navigator_node", *off, *remapped(SIM, "navigator_node"), log_dir=log_dir
             ),
         }  # fmt: skip
+        if buffered is None:
+            os.environ.pop("RCUTILS_LOGGING_BUFFERED_STREAM")
+        else:
+            os.environ["RCUTILS_LOGGING_BUFFERED_STREAM"] = buffered
         self.probe = Probe("fuzzer")
         self._drivers: dict[str, Any] = {}
 

@@ -426,9 +426,13 @@ def fuzz_sim(graph: FuzzGraph, rounds: int) -> None:
     assert graph.alive("sim_node")
     fuzz.record("sim_node (DDS)", sent, 0)
     print(f"sim_node DDS: {sent} fuzzed in {time.monotonic() - start:.1f} s, reset answers {dict(answers)}")
-    log = graph.log("sim_node")
-    assert_rate_limited(log, graph.seconds())
-    assert "reset refused" in log and "action dropped" in log
+
+    def warned() -> bool:
+        log = graph.log("sim_node")
+        return "reset refused" in log and "action dropped" in log
+
+    assert d.probe.spin_until(warned, 10.0), graph.log("sim_node")[-3000:]
+    assert_rate_limited(graph.log("sim_node"), graph.seconds())
     assert not latencies or max(latencies) < 10.0
 
 

@@ -285,7 +285,7 @@ def test_info_prints_rosbag2s_layout_and_the_counts(live: LiveRun) -> None:
     assert names.stdout.split() == sorted(TOPICS)
 
 
-PLAY_OPTIONS = ("--wait-for-subscribers", "30", "--rate", "0.5")
+PLAY_OPTIONS = ("--wait-for-subscribers", "30", "--rate", "0.25")
 
 
 def test_play_into_fresh_perception_nodes_reproduces_the_live_grids(live: LiveRun, tmp_path: Path) -> None:
@@ -307,9 +307,9 @@ def test_play_into_fresh_perception_nodes_reproduces_the_live_grids(live: LiveRu
         for topic, count in (("/avgen/audio", 1), ("/camera/depth/image_raw", 1), ("/odom", 2)):
             assert probe.spin_until(lambda t=topic, c=count: n.count_subscribers(t) >= c, 60.0), topic
         play = subprocess.Popen(
-            # half the recorded rate: best-effort samples (KEEP_LAST 5) that arrive while a fresh node is
-            # still busy with its first ones are dropped, and this test needs every step (a clean-clone run
-            # lost stamps 0-4 and 6 at full rate)
+            # a quarter of the recorded rate: best-effort samples (KEEP_LAST 5) that arrive while a fresh
+            # node is still busy with its first ones are dropped, and this test needs every step (clean-clone
+            # runs lost stamps 0-4 and 6 at full rate, and 1, 2 and 4 at half)
             [str(ROS2), "bag", "play", str(live.bag), "--topics", *SENSORS, *PLAY_OPTIONS],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
