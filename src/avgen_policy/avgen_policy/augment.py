@@ -4,6 +4,10 @@ Per episode the goal's sound is a mix-up of two training sounds, each reversed w
 probability ``p``, mixed with ``lambda ~ Beta(alpha, alpha)`` and loudness-normalised again;
 per step the *alternative* sound for AFSO is drawn by the same pipeline. ``mixup`` / ``reverse``
 switch the two halves (both off: the plain training sound, as AV-WaN).
+
+``generated`` (a cpu-recipe departure, not the thesis') replaces each ingredient, with that
+probability, by a fresh :func:`avgen_sim.sounds.random_source`: a sound of no family, so that
+73 training sounds are not all the network ever hears.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from avgen_sim.sounds import SoundBank, normalise
+from avgen_sim.sounds import GENERATED_PREFIX, SoundBank, normalise, random_source
 
 
 @dataclass(frozen=True)
@@ -22,12 +26,19 @@ class AugmentConfig:
     reverse: bool = True
     alpha: float = 1.0  # Beta(alpha, alpha) mix-up weight
     reverse_prob: float = 0.5
+    generated: float = 0.0  # share of source ingredients drawn as fresh generated sounds
+
+    @property
+    def active(self) -> bool:
+        return self.mixup or self.reverse or self.generated > 0
 
     def __post_init__(self) -> None:
         if not self.alpha > 0:
             raise ValueError(f"alpha must be positive, got {self.alpha}")
         if not 0.0 <= self.reverse_prob <= 1.0:
             raise ValueError(f"reverse_prob must be in [0, 1], got {self.reverse_prob}")
+        if not 0.0 <= self.generated <= 1.0:
+            raise ValueError(f"generated must be in [0, 1], got {self.generated}")
 
 
 @dataclass(frozen=True)
@@ -46,7 +57,14 @@ class SoundAugmenter:
         self.bank, self.pool, self.config = bank, list(pool), config
         self.rng = np.random.default_rng(seed)
 
+    def _generated(self) -> tuple[np.ndarray, str, str]:
+        seed = int(self.rng.integers(2**63))  # the key names the clip: equal keys, equal clips
+        key = f"{GENERATED_PREFIX}{seed}"
+        return random_source(np.random.default_rng(seed), self.bank.sample_rate), key, key
+
     def _one(self) -> tuple[np.ndarray, str, str]:
+        if self.config.generated and self.rng.random() < self.config.generated:
+            return self._generated()
         sid = str(self.pool[int(self.rng.integers(len(self.pool)))])
         clip = self.bank.clip(sid)
         if self.config.reverse and self.rng.random() < self.config.reverse_prob:
@@ -57,7 +75,9 @@ class SoundAugmenter:
         """A new source sound; ``base`` (the episode's sampled sound) is the first ingredient
         when given, so episodes keep their sampled sound's identity in logs."""
         cfg = self.config
-        if base is not None:
+        if base is not None and cfg.generated and self.rng.random() < cfg.generated:
+            clip_a, key_a, id_a = self._generated()
+        elif base is not None:
             clip_a = self.bank.clip(base)
             key_a, id_a = base, base
             if cfg.reverse and self.rng.random() < cfg.reverse_prob:

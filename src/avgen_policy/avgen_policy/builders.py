@@ -78,7 +78,7 @@ def build_env(
     audio = AudioRenderer(bank, onset_mode=config.env.onset_mode)
     augmenter = None
     alternatives = training and config.afso.enabled
-    if training and (config.augment.mixup or config.augment.reverse or alternatives):
+    if training and (config.augment.active or alternatives):
         augmenter = SoundAugmenter(audio.bank, sounds.split_ids("train"), config.augment, seed=seed + 17)
     if config.agent == "av_nav":
         return LowLevelEnv(

@@ -90,6 +90,7 @@ def smoke_config(lr: float = 1e-3, steps: int = 16):
             "model": {"hidden": 64},
             "afso": {"batch": 64},
             "imitation": {"updates": 0},  # pure PPO: what this checks is that PPO learns
+            "augment": {"generated": 0.0},  # the thesis' augmentation only, as the margins were measured
             # validation runs once at the end; it is not what this test checks
             "train": {"val_every": 10**6, "val_episodes": 4, "checkpoint_every": 50, "seed": 0},
         },

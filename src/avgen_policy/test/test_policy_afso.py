@@ -70,3 +70,25 @@ def test_mixup_weight_follows_beta(bank):
     aug = SoundAugmenter(bank, sounds.split_ids("train"), AugmentConfig(reverse=False, alpha=1.0), seed=2)
     lams = [float(aug.draw().key.rsplit(",", 1)[1].rstrip(")")) for _ in range(400)]
     assert 0.45 < np.mean(lams) < 0.55 and np.std(lams) == pytest.approx(np.sqrt(1 / 12), abs=0.03)  # Beta(1,1)
+
+
+def test_generated_sounds_replace_the_share_asked_and_reproduce_from_their_key(bank):
+    train = sorted(sounds.split_ids("train"))
+    aug = SoundAugmenter(bank, train, AugmentConfig(mixup=False, reverse=False, generated=0.5), seed=3)
+    drawn = [aug.draw(base=train[i % len(train)]) for i in range(400)]
+    generated = [s for s in drawn if s.key.startswith(sounds.GENERATED_PREFIX)]
+    assert 0.4 < len(generated) / len(drawn) < 0.6
+    assert all(s.parts == (s.key,) for s in generated)  # no bank sound in them
+    assert {s.parts[0] for s in drawn if not s.key.startswith(sounds.GENERATED_PREFIX)} <= set(train)
+    assert len({s.key for s in generated}) == len(generated)  # a fresh sound each time
+    seed = int(generated[0].key.removeprefix(sounds.GENERATED_PREFIX))
+    assert np.array_equal(generated[0].clip, sounds.random_source(np.random.default_rng(seed)))
+    # AFSO's alternatives (no base) and mix-up partners draw generated sounds with the same share.
+    aug = SoundAugmenter(bank, train, AugmentConfig(mixup=True, reverse=False, generated=1.0), seed=4)
+    assert all(all(p.startswith(sounds.GENERATED_PREFIX) for p in aug.draw().parts) for _ in range(20))
+
+
+@pytest.mark.parametrize("share", [-0.1, 1.5, float("nan")])
+def test_generated_share_outside_0_1_is_refused(share):
+    with pytest.raises(ValueError, match="generated must be in"):
+        AugmentConfig(generated=share)

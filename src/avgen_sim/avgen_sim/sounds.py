@@ -460,6 +460,86 @@ def synthesise(sound_id: str, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
     return normalise(x)
 
 
+# -- generated sources (training-time domain randomisation) --------------------------------------
+GENERATED_PREFIX = "generated:"
+
+
+def random_source(rng: np.random.Generator, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
+    """A 1 s source sound of no family, drawn from ``rng``: an excitation (noise, a harmonic tone
+    with a random pitch contour, impulses or a chirp, sometimes two layered), shaped by a random
+    spectral envelope and a random temporal envelope, loop-faded and normalised as the bank is.
+
+    Training on sounds the network cannot recognise keeps it from tying distance and direction to
+    the 73 training sounds' spectra (the agents lost half their success on unheard sounds). These
+    sounds come from the training process's own generator, never from the val or test families."""
+    n = int(round(sample_rate * CLIP_SECONDS))
+    t = np.arange(n) / sample_rate
+    nyq = 0.45 * sample_rate
+
+    def excitation(kind: int) -> np.ndarray:
+        if kind == 0:  # broadband noise
+            return rng.standard_normal(n)
+        if kind == 1:  # harmonic tone: random pitch, glide and vibrato, random partial roll-off
+            f0 = np.exp(rng.uniform(np.log(70.0), np.log(1800.0)))
+            glide = np.exp(rng.uniform(-0.7, 0.7) * t)
+            vib = 1 + rng.uniform(0, 0.06) * np.sin(2 * np.pi * rng.uniform(0.5, 8) * t + rng.uniform(0, 6.3))
+            f = f0 * glide * vib
+            phase = 2 * np.pi * np.cumsum(f) / sample_rate
+            rolloff = rng.uniform(0.3, 2.0)
+            out = np.zeros(n)
+            for k in range(1, int(nyq // f0) + 1):
+                amp = rng.uniform(0.2, 1.0) / k**rolloff
+                out += amp * (k * f < nyq) * np.sin(k * phase + rng.uniform(0, 6.3))
+            return out
+        if kind == 2:  # impulses: clicks or knocks at a random rate, each a short decaying noise
+            out = np.zeros(n)
+            count = int(rng.integers(2, 40))
+            tau = rng.uniform(0.001, 0.05)
+            tail = np.exp(-np.arange(int(min(n, 6 * tau * sample_rate) + 1)) / (tau * sample_rate))
+            for onset in rng.integers(0, n, count):
+                seg = tail[: n - onset] * rng.standard_normal(min(len(tail), n - onset))
+                out[onset : onset + len(seg)] += seg
+            return out
+        lo, hi = np.exp(rng.uniform(np.log(100.0), np.log(nyq), 2))  # kind 3: a sweep, up or down, repeated
+        reps = int(rng.integers(1, 6))
+        frac = np.mod(t * reps, 1.0)
+        f = lo * (hi / lo) ** frac
+        return np.sin(2 * np.pi * np.cumsum(f) / sample_rate)
+
+    x = excitation(int(rng.integers(4)))
+    if rng.random() < 0.3:
+        x = x / (np.std(x) + 1e-12) + rng.uniform(0.1, 1.0) * (lambda y: y / (np.std(y) + 1e-12))(
+            excitation(int(rng.integers(4)))
+        )
+    # spectral envelope: a tilt (dB per octave) and up to 4 bumps or notches on a log-frequency axis
+    spectrum = np.fft.rfft(x)
+    freqs = np.maximum(np.fft.rfftfreq(n, 1.0 / sample_rate), 20.0)
+    octaves = np.log2(freqs / 1000.0)
+    gain_db = rng.uniform(-9.0, 3.0) * octaves
+    for _ in range(int(rng.integers(0, 5))):
+        gain_db += rng.uniform(-18.0, 18.0) * np.exp(
+            -0.5 * ((octaves - rng.uniform(-3.0, 2.9)) / rng.uniform(0.15, 1.2)) ** 2
+        )
+    lo, hi = np.exp(rng.uniform(np.log(40.0), np.log(600.0))), np.exp(rng.uniform(np.log(2500.0), np.log(nyq)))
+    band = 1.0 / (1.0 + (lo / freqs) ** 4) / (1.0 + (freqs / hi) ** 4)
+    x = np.fft.irfft(spectrum * 10 ** (gain_db / 20) * band, n)
+    # temporal envelope: steady, amplitude-modulated or bursts
+    mode = int(rng.integers(3))
+    if mode == 1:
+        x *= 1 - rng.uniform(0.2, 1.0) * 0.5 * (1 + np.sin(2 * np.pi * rng.uniform(0.5, 25) * t + rng.uniform(0, 6.3)))
+    elif mode == 2:
+        period = rng.uniform(0.08, 1.0)
+        x *= _bursts(t, period, rng.uniform(0.15, 0.9), release=min(0.05, 0.1 * period), offset=rng.uniform(0, period))
+    fade = int(0.004 * sample_rate)
+    ramp = np.linspace(0.0, 1.0, fade)
+    x[:fade] *= ramp
+    x[-fade:] *= ramp[::-1]
+    try:
+        return normalise(x)
+    except SoundError:  # a burst envelope that missed every impulse: broadband noise instead
+        return normalise(rng.standard_normal(n))
+
+
 class SoundBank:
     """Clips by id: the synthesised bank and/or a folder of recordings; cached in memory."""
 

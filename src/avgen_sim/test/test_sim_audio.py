@@ -200,6 +200,36 @@ def test_sound_bank_is_deterministic_normalised_and_distinct():
     assert similarity.max() < 0.999  # no two sounds are the same
 
 
+def test_generated_sources_are_reproducible_normalised_and_varied():
+    """Training's generated sounds: one clip per seed, the bank's loudness, and a spread of
+    spectra and envelopes that no bank sound (of any split) is among."""
+    clips = np.stack([sounds.random_source(np.random.default_rng(seed)) for seed in range(200)])
+    assert clips.shape == (200, 16000) and clips.dtype == np.float32 and np.isfinite(clips).all()
+    assert np.array_equal(clips[7], sounds.random_source(np.random.default_rng(7)))
+    rms = np.sqrt(np.mean(clips.astype(np.float64) ** 2, axis=1))
+    peaks = np.abs(clips).max(axis=1)
+    limited = peaks >= sounds.PEAK_LIMIT - 1e-6
+    assert np.allclose(rms[~limited], sounds.TARGET_RMS, rtol=1e-3) and (rms[limited] < sounds.TARGET_RMS).all()
+    assert limited.mean() < 0.5
+    power = np.abs(np.fft.rfft(clips, axis=1)) ** 2
+    freqs = np.fft.rfftfreq(16000, 1 / 16000)
+    centroid = (power * freqs).sum(axis=1) / power.sum(axis=1)
+    assert np.percentile(centroid, 90) / np.percentile(centroid, 10) > 3  # dull to bright
+    frames = clips.reshape(200, 50, 320).astype(np.float64)
+    frame_rms = np.sqrt((frames**2).mean(axis=2))
+    modulation = frame_rms.std(axis=1) / frame_rms.mean(axis=1)
+    assert (modulation < 0.2).mean() > 0.2 and (modulation > 0.6).mean() > 0.2  # steady and bursty ones
+    spectra = np.sqrt(power)
+    spectra /= np.linalg.norm(spectra, axis=1, keepdims=True)
+    bank = np.stack([sounds.synthesise(s.sound_id) for s in sounds.catalogue()])
+    bank_spectra = np.abs(np.fft.rfft(bank, axis=1))
+    bank_spectra /= np.linalg.norm(bank_spectra, axis=1, keepdims=True)
+    assert (spectra @ bank_spectra.T).max() < 0.99
+    similarity = spectra @ spectra.T
+    np.fill_diagonal(similarity, 0)
+    assert similarity.max() < 0.999
+
+
 def test_sound_folder_loader(tmp_path):
     rng = np.random.default_rng(0)
     (tmp_path / "sub").mkdir()
