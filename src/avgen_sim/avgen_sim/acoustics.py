@@ -33,17 +33,19 @@ import hashlib
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from itertools import product
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import signal
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from avgen_sim import kernels
 from avgen_sim.errors import SceneError
 from avgen_sim.geometry import Raster, rasterize, ray_box_intervals, segment_blocked, segments_blocked
 from avgen_sim.hrtf import SofaHRTF, SphericalHead, brir_kernel
+from avgen_sim.lazy import scipy_signal, scipy_sparse
 from avgen_sim.scene import FURNITURE, WALL, Scene
+
+if TYPE_CHECKING:
+    from scipy.sparse import csr_matrix
 
 BANDS = (125.0, 250.0, 500.0, 1000.0, 2000.0, 4000.0)  # octave bands [Hz]
 
@@ -53,7 +55,7 @@ def _band_filter(band: float, sample_rate: int) -> np.ndarray:
     """Second-order sections of the octave band filter (designing one costs about 1 ms, and every
     room's reverberant tail needs all six)."""
     lo, hi = band / np.sqrt(2), min(band * np.sqrt(2), 0.49 * sample_rate)
-    return signal.butter(2, [lo, hi], btype="band", fs=sample_rate, output="sos")
+    return scipy_signal().butter(2, [lo, hi], btype="band", fs=sample_rate, output="sos")
 
 
 @dataclass(frozen=True)
@@ -165,7 +167,7 @@ class AcousticScene:
         self._tails: dict[str, np.ndarray] = {}
         self._room_raster: np.ndarray | None = None
         self.head = SofaHRTF(cfg.sofa_path, cfg.sample_rate) if cfg.sofa_path else cfg.head
-        self._diff_lp = signal.butter(1, cfg.diffraction_lowpass_hz, fs=cfg.sample_rate)
+        self._diff_lp = scipy_signal().butter(1, cfg.diffraction_lowpass_hz, fs=cfg.sample_rate)
         self._furniture = scene.boxes[scene.kinds == FURNITURE]
 
     # -- validity ---------------------------------------------------------------------------
@@ -214,7 +216,7 @@ class AcousticScene:
                 dst.append(a + dr * cols + dc)
                 wts.append(np.full(len(a), res * np.hypot(dr, dc)))
             s, d, w = np.concatenate(src), np.concatenate(dst), np.concatenate(wts)
-            self._graph = csr_matrix(
+            self._graph = scipy_sparse().csr_matrix(
                 (np.concatenate([w, w]), (np.concatenate([s, d]), np.concatenate([d, s]))), shape=(rows * cols,) * 2
             )
         return self._graph
@@ -242,7 +244,8 @@ class AcousticScene:
         cell = self._cell(source_xy)
         # The grid graph holds every edge both ways, so the directed search is the undirected one
         # (the same distances and predecessors) without scipy's per-call transpose of the graph.
-        dist, pred = dijkstra(self._grid_graph(), directed=True, indices=cell, return_predecessors=True)
+        graph = self._grid_graph()
+        dist, pred = scipy_sparse().csgraph.dijkstra(graph, directed=True, indices=cell, return_predecessors=True)
         fld = _SourceField(dist.astype(np.float32), pred.astype(np.int32), cell)
         self._fields[key] = fld
         if len(self._fields) > 8:  # one per episode in flight in this scene
@@ -359,7 +362,7 @@ class AcousticScene:
         t = np.arange(n) / fs
         tail = np.zeros((2, n))
         for band, t60_b in zip(BANDS, t60, strict=True):
-            noise = signal.sosfilt(_band_filter(band, fs), rng.standard_normal((2, n + 512)), axis=1)[:, 512:]
+            noise = scipy_signal().sosfilt(_band_filter(band, fs), rng.standard_normal((2, n + 512)), axis=1)[:, 512:]
             noise /= np.sqrt(np.mean(noise**2, axis=1, keepdims=True))
             tail += noise * np.exp(-6.908 * t / t60_b)[None, :]
         tail = (tail / np.sqrt(np.sum(tail**2, axis=1, keepdims=True))).astype(np.float32)

@@ -20,11 +20,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.fft
-from scipy import signal
 
 from avgen_sim import kernels
 from avgen_sim.acoustics import BRIR, AcousticConfig, BRIRModel
 from avgen_sim.features import intensity, spectrogram
+from avgen_sim.lazy import scipy_signal
 from avgen_sim.sounds import SoundBank
 from avgen_sim.world import SceneEntry
 
@@ -61,14 +61,14 @@ def render_steady(
         return fft_module().irfft(clip_f[None, :] * rir_f, n=samples, axis=1).astype(np.float32)
     start = step * samples - (rir.shape[1] - 1)
     idx = np.mod(np.arange(start, (step + 1) * samples), period)
-    return signal.fftconvolve(clip[idx][None, :], rir, mode="valid", axes=1)[:, :samples].astype(np.float32)
+    return scipy_signal().fftconvolve(clip[idx][None, :], rir, mode="valid", axes=1)[:, :samples].astype(np.float32)
 
 
 def render_onset(clip: np.ndarray, rir: np.ndarray, step: int, samples: int) -> np.ndarray:
     """SoundSpaces: the first ``samples`` of conv(second ``step`` of the clip, rir)."""
     clip = np.asarray(clip, dtype=np.float64)
     idx = np.mod(np.arange(step * samples, (step + 1) * samples), len(clip))
-    return signal.fftconvolve(clip[idx][None, :], rir, mode="full", axes=1)[:, :samples].astype(np.float32)
+    return scipy_signal().fftconvolve(clip[idx][None, :], rir, mode="full", axes=1)[:, :samples].astype(np.float32)
 
 
 def render(clip: np.ndarray, rir: np.ndarray, step: int, samples: int, onset_mode: str = "steady") -> np.ndarray:

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 
 from avgen_sim import kernels as _kernels
 from avgen_sim.errors import SoundError
+from avgen_sim.lazy import scipy_signal
 
 SPEED_OF_SOUND = 343.0
 FRAC_TAPS = 16  # windowed-sinc fractional delay kernel length
@@ -32,7 +32,7 @@ MAX_SOFA_VALUES = 50_000_000  # HRIR values read from a SOFA file (400 MB as flo
 
 @functools.lru_cache(maxsize=16)
 def _head_lowpass(w0: float, sample_rate: int) -> tuple[np.ndarray, np.ndarray]:
-    return signal.bilinear([1.0], [1.0 / (2 * w0), 1.0], fs=sample_rate)
+    return scipy_signal().bilinear([1.0], [1.0 / (2 * w0), 1.0], fs=sample_rate)
 
 
 def fractional_kernels(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -122,10 +122,10 @@ class SphericalHead:
         trains = np.stack(
             [np.bincount(flat, (kernels * weight[:, None])[ok], minlength=2 * length) for weight in weights]
         ).reshape(len(weights), 2, length)
-        y = signal.lfilter(b, a, trains[0] - trains[1], axis=-1) + trains[1]
+        y = scipy_signal().lfilter(b, a, trains[0] - trains[1], axis=-1) + trains[1]
         if diffracted:
-            low = signal.lfilter(b, a, trains[2] - trains[3], axis=-1) + trains[3]
-            y += signal.lfilter(*diffraction_lp, low, axis=-1)
+            low = scipy_signal().lfilter(b, a, trains[2] - trains[3], axis=-1) + trains[3]
+            y += scipy_signal().lfilter(*diffraction_lp, low, axis=-1)
         return y
 
 
@@ -185,7 +185,7 @@ class SofaHRTF:
             dirs = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
         if int(rate) != sample_rate:
             g = np.gcd(int(rate), sample_rate)
-            ir = signal.resample_poly(ir, sample_rate // g, int(rate) // g, axis=2)
+            ir = scipy_signal().resample_poly(ir, sample_rate // g, int(rate) // g, axis=2)
         # Remove the common onset so the file's measurement distance does not add a delay.
         onset = int(np.argmax(np.abs(ir).max(axis=(0, 1)) > 0.05 * np.abs(ir).max()))
         ir = ir[:, :, max(0, onset - FRAC_TAPS) :]
@@ -220,7 +220,7 @@ class SofaHRTF:
                     out[ear, seg_lo:seg_hi] += k[seg_lo - lo : seg_hi - lo]
         if lowpass_weights is not None and diffraction_lp is not None and np.any(lowpass_weights > 0):
             mean_w = float(np.average(lowpass_weights, weights=np.abs(amplitudes)))
-            out = (1 - mean_w) * out + mean_w * signal.lfilter(*diffraction_lp, out, axis=1)
+            out = (1 - mean_w) * out + mean_w * scipy_signal().lfilter(*diffraction_lp, out, axis=1)
         return out
 
 
@@ -324,7 +324,7 @@ def brir_kernel(
 
 def warm_up_kernels() -> None:
     head = SphericalHead()
-    lp = signal.butter(1, 1500.0, fs=16000)
+    lp = scipy_signal().butter(1, 1500.0, fs=16000)
     b, a = head.lowpass(16000)
     one = np.ones(1)
     brir_kernel(

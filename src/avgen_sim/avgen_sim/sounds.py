@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 
 from avgen_sim.errors import SoundError
+from avgen_sim.lazy import scipy_signal
 
 log = logging.getLogger(__name__)
 
@@ -124,8 +124,8 @@ def _decay(t: np.ndarray, onsets: np.ndarray, tau: float, attack: float = 0.002)
 
 
 def _band_noise(rng: np.random.Generator, n: int, sr: int, lo: float, hi: float, order: int = 4) -> np.ndarray:
-    sos = signal.butter(order, [lo, min(hi, 0.45 * sr)], btype="band", fs=sr, output="sos")
-    return signal.sosfilt(sos, rng.standard_normal(n + 2048))[2048:]
+    sos = scipy_signal().butter(order, [lo, min(hi, 0.45 * sr)], btype="band", fs=sr, output="sos")
+    return scipy_signal().sosfilt(sos, rng.standard_normal(n + 2048))[2048:]
 
 
 def _formants(excitation: np.ndarray, sr: int, formants: list[tuple[float, float]]) -> np.ndarray:
@@ -135,7 +135,7 @@ def _formants(excitation: np.ndarray, sr: int, formants: list[tuple[float, float
             continue
         r = np.exp(-np.pi * bw / sr)
         theta = 2 * np.pi * freq / sr
-        out += signal.lfilter([1 - r], [1, -2 * r * np.cos(theta), r * r], excitation)
+        out += scipy_signal().lfilter([1 - r], [1, -2 * r * np.cos(theta), r * r], excitation)
     return out
 
 
@@ -187,7 +187,8 @@ def _alarm_beep(t, sr, rng, v):
     f = [2800, 3400, 2000, 4000][v]
     period = [0.25, 0.125, 0.5, 0.2][v]
     sq = np.sign(np.sin(2 * np.pi * f * t)) * 0.6 + np.sin(2 * np.pi * f * t)
-    return signal.sosfilt(signal.butter(2, 0.45 * sr - 1, fs=sr, output="sos"), sq) * _bursts(t, period, 0.5)
+    sos = scipy_signal().butter(2, 0.45 * sr - 1, fs=sr, output="sos")
+    return scipy_signal().sosfilt(sos, sq) * _bursts(t, period, 0.5)
 
 
 def _siren(t, sr, rng, v):
@@ -308,8 +309,8 @@ def _water_running(t, sr, rng, v):
 def _wind(t, sr, rng, v):
     noise = rng.standard_normal(len(t) + 4096)
     cutoff = [300, 600, 900, 450][v]
-    sos = signal.butter(2, cutoff, fs=sr, output="sos")
-    low = signal.sosfilt(sos, noise)[4096:]
+    sos = scipy_signal().butter(2, cutoff, fs=sr, output="sos")
+    low = scipy_signal().sosfilt(sos, noise)[4096:]
     gust = 0.5 + 0.5 * np.sin(2 * np.pi * rng.uniform(0.5, 1.5) * t + rng.uniform(0, 6)) ** 2
     whistle = 0.05 * np.sin(2 * np.pi * (cutoff * 2 + 200 * np.sin(2 * np.pi * 0.7 * t)) * t)
     return low * gust + whistle
@@ -414,7 +415,7 @@ def _synth_arpeggio(t, sr, rng, v):
         seg = (t >= i / 8) & (t < (i + 1) / 8)
         saw = 2 * np.mod(f * t, 1) - 1 if v != 1 else np.sign(np.sin(2 * np.pi * f * t))
         out += seg * saw * np.exp(-np.mod(t, 1 / 8) / 0.06)
-    return signal.sosfilt(signal.butter(2, 3000, fs=sr, output="sos"), out)
+    return scipy_signal().sosfilt(scipy_signal().butter(2, 3000, fs=sr, output="sos"), out)
 
 
 def _rain(t, sr, rng, v):
@@ -605,7 +606,7 @@ def read_audio(path: str | Path, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
     mono = data.mean(axis=1)
     if rate != sample_rate:
         g = np.gcd(int(rate), int(sample_rate))
-        mono = signal.resample_poly(mono, sample_rate // g, int(rate) // g)
+        mono = scipy_signal().resample_poly(mono, sample_rate // g, int(rate) // g)
     try:
         return normalise(mono)
     except SoundError:
