@@ -22,8 +22,10 @@ from avgen_sim.sounds import GENERATED_PREFIX, SoundBank, normalise, random_sour
 
 @dataclass(frozen=True)
 class AugmentConfig:
-    mixup: bool = True
-    reverse: bool = True
+    # Off unless a config turns them on (av_gen.yaml does): an agent whose config names only some
+    # keys of this section (``--set augment.generated=0.5`` on av_wan) gets no mix-up or reversal.
+    mixup: bool = False
+    reverse: bool = False
     alpha: float = 1.0  # Beta(alpha, alpha) mix-up weight
     reverse_prob: float = 0.5
     generated: float = 0.0  # share of source ingredients drawn as fresh generated sounds

@@ -92,7 +92,7 @@ class AgentConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     afso: AFSOConfig = field(default_factory=lambda: AFSOConfig(enabled=False))
-    augment: AugmentConfig = field(default_factory=lambda: AugmentConfig(mixup=False, reverse=False))
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
     train: LoopConfig = field(default_factory=LoopConfig)
 

@@ -67,7 +67,7 @@ def test_augmented_sounds_never_draw_on_val_or_test_sounds(bank, mixup, reverse)
 
 
 def test_mixup_weight_follows_beta(bank):
-    aug = SoundAugmenter(bank, sounds.split_ids("train"), AugmentConfig(reverse=False, alpha=1.0), seed=2)
+    aug = SoundAugmenter(bank, sounds.split_ids("train"), AugmentConfig(mixup=True, reverse=False, alpha=1.0), seed=2)
     lams = [float(aug.draw().key.rsplit(",", 1)[1].rstrip(")")) for _ in range(400)]
     assert 0.45 < np.mean(lams) < 0.55 and np.std(lams) == pytest.approx(np.sqrt(1 / 12), abs=0.03)  # Beta(1,1)
 

@@ -61,6 +61,18 @@ def test_every_agent_and_ablation_has_both_presets():
     assert not rel.afso.projection_head and rel.afso.weight == 0.2
 
 
+def test_a_partial_augment_section_does_not_turn_the_thesis_augmentation_on():
+    """AV-WaN has no mix-up or reversal (the thesis' AV-GeN augmentation), also when a config or
+    ``--set`` names other keys of the section; the cpu recipe's generated sounds go to both agents."""
+    wan = load_config("av_wan", "cpu", {"augment": {"generated": 0.25}})
+    assert (wan.augment.mixup, wan.augment.reverse, wan.augment.generated) == (False, False, 0.25)
+    for preset in ("paper", "cpu"):
+        assert not load_config("av_wan", preset).augment.mixup and not load_config("av_nav", preset).augment.reverse
+    assert load_config("av_wan", "paper").augment.generated == 0.0  # the thesis' presets hear the bank only
+    gen, wan = load_config("av_gen", "cpu"), load_config("av_wan", "cpu")
+    assert gen.augment.mixup and gen.augment.reverse and gen.augment.generated == wan.augment.generated > 0
+
+
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
