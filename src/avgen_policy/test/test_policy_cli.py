@@ -190,7 +190,7 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     assert "(linear decay over 300 updates, floor 0.2)" in md
     assert (
         "- imitation (DAgger on the geodesic waypoint oracle, `avgen_policy.imitation`): the first 200 updates; "
-        "the oracle acts with probability beta, 1 -> 0 over 100 updates; PPO from then on" in md
+        "the oracle acts with probability beta, 1 -> 0.5 over 100 updates; PPO from then on" in md
     )
     assert card["training_machine"].startswith(machine.cpu_model())
     assert "- `imitation.updates: 0 -> 200`" in md and "- `model.hidden: 512 -> 128`" in md  # departures named
