@@ -453,12 +453,17 @@ def synthesise(sound_id: str, sample_rate: int = SAMPLE_RATE) -> np.ndarray:
     spec = spec_of(sound_id)
     t = _t(sample_rate)
     x = SYNTHS[spec.family](t, sample_rate, _rng(spec.family, spec.variant), spec.variant)
-    fade = int(0.004 * sample_rate)  # loop-friendly: no click where the clip wraps around
+    return normalise(_loop_fade(x, sample_rate))
+
+
+def _loop_fade(x: np.ndarray, sample_rate: int) -> np.ndarray:
+    """4 ms fades in and out (float64): loop-friendly, no click where the clip wraps around."""
+    fade = int(0.004 * sample_rate)
     ramp = np.linspace(0.0, 1.0, fade)
     x = np.asarray(x, dtype=np.float64)
     x[:fade] *= ramp
     x[-fade:] *= ramp[::-1]
-    return normalise(x)
+    return x
 
 
 # -- generated sources (training-time domain randomisation) --------------------------------------
@@ -471,10 +476,10 @@ def random_source(rng: np.random.Generator, sample_rate: int = SAMPLE_RATE) -> n
     spectral envelope and a random temporal envelope, loop-faded and normalised as the bank is.
 
     Training on sounds the network cannot recognise keeps it from tying distance and direction to
-    the 73 training sounds' spectra (the agents lost half their success on unheard sounds). These
+    the 73 training sounds' spectra (AV-WaN trained on them: SR 40 % with them, 18 % with unheard ones). These
     sounds come from the training process's own generator, never from the val or test families."""
-    n = int(round(sample_rate * CLIP_SECONDS))
-    t = np.arange(n) / sample_rate
+    t = _t(sample_rate)
+    n = len(t)
     nyq = 0.45 * sample_rate
 
     def excitation(kind: int) -> np.ndarray:
@@ -509,9 +514,11 @@ def random_source(rng: np.random.Generator, sample_rate: int = SAMPLE_RATE) -> n
 
     x = excitation(int(rng.integers(4)))
     if rng.random() < 0.3:
-        x = x / (np.std(x) + 1e-12) + rng.uniform(0.1, 1.0) * (lambda y: y / (np.std(y) + 1e-12))(
-            excitation(int(rng.integers(4)))
-        )
+
+        def unit(y: np.ndarray) -> np.ndarray:
+            return y / (np.std(y) + 1e-12)
+
+        x = unit(x) + rng.uniform(0.1, 1.0) * unit(excitation(int(rng.integers(4))))
     # spectral envelope: a tilt (dB per octave) and up to 4 bumps or notches on a log-frequency axis
     spectrum = np.fft.rfft(x)
     freqs = np.maximum(np.fft.rfftfreq(n, 1.0 / sample_rate), 20.0)
@@ -531,12 +538,8 @@ def random_source(rng: np.random.Generator, sample_rate: int = SAMPLE_RATE) -> n
     elif mode == 2:
         period = rng.uniform(0.08, 1.0)
         x *= _bursts(t, period, rng.uniform(0.15, 0.9), release=min(0.05, 0.1 * period), offset=rng.uniform(0, period))
-    fade = int(0.004 * sample_rate)
-    ramp = np.linspace(0.0, 1.0, fade)
-    x[:fade] *= ramp
-    x[-fade:] *= ramp[::-1]
     try:
-        return normalise(x)
+        return normalise(_loop_fade(x, sample_rate))
     except SoundError:  # a burst envelope that missed every impulse: broadband noise instead
         return normalise(rng.standard_normal(n))
 
