@@ -60,11 +60,17 @@ if [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
 else
   log="$LOGDIR/pip.log"
   # The ROS wheels' .pth re-executes Python with LD_LIBRARY_PATH set; harmless for pip.
-  if ! "$VENV/bin/python" -m pip install --disable-pip-version-check -r "$REQ" >"$log" 2>&1; then
+  # pip byte-compiles what it installs on one core (half of its time, torch's thousands of
+  # modules); compileall does the same on every core. The .pyc files must exist: with
+  # PYTHONDONTWRITEBYTECODE set, Python would otherwise compile torch again in every process.
+  if ! "$VENV/bin/python" -m pip install --disable-pip-version-check --no-compile -r "$REQ" >"$log" 2>&1; then
     why=$(grep -m1 -E '^ERROR: ' "$log" | sed 's/^ERROR: //')
     [ -n "$why" ] || why=$(grep -v 'is ignored: it is neither' "$log" | tail -n 1)
     fail "pip: ${why:-unknown error} (full log: $log)"
   fi
+  site=$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+  # a few vendored files are not Python 3.11 (pip skips them too): compileall's status is not ours
+  "$VENV/bin/python" -m compileall -q -j 0 "$site" >"$LOGDIR/compileall.log" 2>&1 || true
   printf '%s\n' "$want" >"$stamp"
   ok
 fi

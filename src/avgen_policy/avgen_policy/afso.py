@@ -10,23 +10,9 @@ the sound comes from - and not what the sound is.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 import torch.nn.functional as F  # noqa: N812 - the PyTorch convention
 from torch import nn
-
-
-@dataclass(frozen=True)
-class AFSOConfig:
-    enabled: bool = True
-    weight: float = 0.1  # w in the total loss
-    temperature: float = 0.07
-    batch: int = 256  # N audio pairs per update
-    projection_head: bool = True  # False: the loss acts on the encoder features directly
-    batch_sampling: bool = True  # False: every step of the PPO batch is paired (thesis 3.4.4)
-    head_hidden: int = 256
-    head_out: int = 128
 
 
 def info_nce(features: torch.Tensor, alternatives: torch.Tensor, temperature: float = 0.07) -> torch.Tensor:

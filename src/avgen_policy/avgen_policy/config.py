@@ -13,15 +13,98 @@ from pathlib import Path
 from typing import Literal
 
 from avgen_common.config import ConfigError, from_dict, load_yaml
-from avgen_policy.afso import AFSOConfig
 from avgen_policy.augment import AugmentConfig
 from avgen_policy.devices import check_spec
-from avgen_policy.imitation import ImitationConfig
-from avgen_policy.networks import ModelConfig
-from avgen_policy.ppo import PPOConfig
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 PRESETS = ("paper", "cpu")
+
+
+# The sections of the training config live here, not beside the torch code that uses them, so
+# that reading and checking a config (every command's first step) does not import torch.
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    hidden: int = 512  # GRU state and the size of every branch's features
+    audio_channels: tuple[int, int, int] = (32, 64, 32)  # AV-WaN: last conv 32
+    map_size: int = 200  # side of the geometric crop fed to the CNN (after pooling)
+    map_pool: int = 1  # the 200 x 200 crop is max-pooled by this factor first (cpu preset: 2)
+    acoustic_crop: int = 20
+    spectrogram_shape: tuple[int, int] = (65, 26)  # (65, 69) at 44.1 kHz
+    depth_shape: tuple[int, int] = (128, 128)
+    depth_max: float = 10.0
+    stop_bias: float = -1.5  # initial logit offset of STOP: an untrained agent explores before it stops
+    spectrogram_scale: float = 10.0  # log1p|STFT| of our sounds has std ~0.1: scaled to ~unit inputs
+    # An auxiliary head on the GRU state that predicts where the goal is (cos, sin of its bearing and
+    # log(1 + metres), :meth:`BatchedNavEnv.goal_vectors`): a dense, supervised signal at every step
+    # that makes the memory localise the sound over steps (cpu recipe; the thesis has none).
+    goal_head: bool = False
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    num_envs: int = 5
+    num_steps: int = 150
+    epochs: int = 4
+    minibatches: int = 1
+    lr: float = 2.5e-4
+    clip: float = 0.1
+    value_coef: float = 0.5
+    entropy_coef: float = 0.02  # AV-NAV: 0.20
+    max_grad_norm: float = 0.5
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    adam_eps: float = 1e-5
+    updates: int = 10000
+    linear_decay: bool = True
+    lr_floor: float = 0.0  # the decay stops at this share of lr and clip (0: down to 0, as ss_baselines)
+    goal_coef: float = 0.0  # weight of the goal head's loss (needs model.goal_head; the thesis has none)
+    clipped_value_loss: bool = True
+    normalize_advantages: bool = True
+
+    def __post_init__(self) -> None:
+        if self.num_envs % self.minibatches:
+            raise ValueError(f"num_envs ({self.num_envs}) must be divisible by minibatches ({self.minibatches})")
+
+
+@dataclass(frozen=True)
+class AFSOConfig:
+    enabled: bool = True
+    weight: float = 0.1  # w in the total loss
+    temperature: float = 0.07
+    batch: int = 256  # N audio pairs per update
+    projection_head: bool = True  # False: the loss acts on the encoder features directly
+    batch_sampling: bool = True  # False: every step of the PPO batch is paired (thesis 3.4.4)
+    head_hidden: int = 256
+    head_out: int = 128
+
+
+@dataclass(frozen=True)
+class ImitationConfig:
+    updates: int = 0  # imitation updates at the start of the run (0: pure PPO, the thesis)
+    beta_start: float = 1.0  # share of rollout actions the oracle takes at update 0
+    beta_end: float = 0.0
+    beta_updates: int = 0  # updates over which beta falls (0: all of ``updates``)
+    # Earlier rollouts trained on again after every imitation update, one pass each (DAgger's
+    # aggregated data set, bounded): collection is what costs here, not the network.
+    replay: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("beta_start", "beta_end"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"imitation.{name} must be in 0..1, got {getattr(self, name)}")
+        if self.updates < 0 or self.beta_updates < 0 or self.replay < 0:
+            raise ValueError("imitation.updates, imitation.beta_updates and imitation.replay must be at least 0")
+
+    def active(self, update: int) -> bool:
+        return update < self.updates
+
+    def beta(self, update: int) -> float:
+        """The oracle's share of the rollout's actions at ``update``."""
+        span = self.beta_updates or self.updates
+        frac = min(1.0, update / span) if span else 1.0
+        return self.beta_start + (self.beta_end - self.beta_start) * frac
 
 
 @dataclass(frozen=True)

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import os
 import re
-
-import torch
+from typing import TYPE_CHECKING
 
 from avgen_sim.errors import AvgenError
+
+if TYPE_CHECKING:  # torch is imported where a device is resolved: checking a spec needs none
+    import torch
 
 DEVICE_SPEC = re.compile(r"^(auto|cpu|cuda|cuda:\d+)$")
 
@@ -36,8 +38,30 @@ def local_rank() -> int:
         raise DeviceError(f"LOCAL_RANK must be an integer, got {os.environ['LOCAL_RANK']!r}") from None
 
 
+def torchrun_world() -> tuple[int, int] | None:
+    """(rank, world size) when this process was started by torchrun (or another launcher that sets
+    torch.distributed's environment), else None."""
+    keys = ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT")
+    present = [k for k in keys if k in os.environ]
+    if not present:
+        return None
+    if len(present) < len(keys):
+        missing = ", ".join(k for k in keys if k not in os.environ)
+        raise DeviceError(
+            f"torch.distributed's environment is incomplete ({missing} not set); start the run with torchrun"
+            " or unset RANK / WORLD_SIZE / LOCAL_RANK / MASTER_ADDR / MASTER_PORT"
+        )
+    try:
+        rank, world = int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"])
+    except ValueError:
+        raise DeviceError("RANK and WORLD_SIZE must be integers") from None
+    return rank, world
+
+
 def resolve_device(spec: str = "auto", rank_on_machine: int | None = None) -> torch.device:
     """The torch device that ``spec`` names for this process."""
+    import torch
+
     check_spec(spec)
     rank = local_rank() if rank_on_machine is None else rank_on_machine
     available = torch.cuda.is_available()
@@ -60,4 +84,4 @@ def backend_for(device: torch.device) -> str:
     return "nccl" if device.type == "cuda" else "gloo"
 
 
-__all__ = ["DeviceError", "backend_for", "check_spec", "local_rank", "resolve_device"]
+__all__ = ["DeviceError", "backend_for", "check_spec", "local_rank", "resolve_device", "torchrun_world"]

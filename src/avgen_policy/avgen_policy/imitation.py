@@ -24,37 +24,8 @@ graph and goal) reaches it through the labels alone.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
-
-
-@dataclass(frozen=True)
-class ImitationConfig:
-    updates: int = 0  # imitation updates at the start of the run (0: pure PPO, the thesis)
-    beta_start: float = 1.0  # share of rollout actions the oracle takes at update 0
-    beta_end: float = 0.0
-    beta_updates: int = 0  # updates over which beta falls (0: all of ``updates``)
-    # Earlier rollouts trained on again after every imitation update, one pass each (DAgger's
-    # aggregated data set, bounded): collection is what costs here, not the network.
-    replay: int = 0
-
-    def __post_init__(self) -> None:
-        for name in ("beta_start", "beta_end"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"imitation.{name} must be in 0..1, got {getattr(self, name)}")
-        if self.updates < 0 or self.beta_updates < 0 or self.replay < 0:
-            raise ValueError("imitation.updates, imitation.beta_updates and imitation.replay must be at least 0")
-
-    def active(self, update: int) -> bool:
-        return update < self.updates
-
-    def beta(self, update: int) -> float:
-        """The oracle's share of the rollout's actions at ``update``."""
-        span = self.beta_updates or self.updates
-        frac = min(1.0, update / span) if span else 1.0
-        return self.beta_start + (self.beta_end - self.beta_start) * frac
 
 
 def imitation_loss(logits: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

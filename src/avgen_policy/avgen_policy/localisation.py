@@ -20,7 +20,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from avgen_policy.networks import ModelConfig, audio_encoder
+from avgen_policy.config import ModelConfig
+from avgen_policy.networks import audio_encoder
 from avgen_sim import sounds
 from avgen_sim.acoustics import AcousticConfig
 from avgen_sim.audio import AudioRenderer

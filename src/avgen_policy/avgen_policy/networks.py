@@ -13,12 +13,12 @@ wherever an episode began (masks 0), which is what PPO's recurrent update needs.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from avgen_policy.afso import ProjectionHead
+from avgen_policy.config import ModelConfig
 
 NUM_WAYPOINTS = 81
 STOP_INDEX = 40
@@ -28,24 +28,6 @@ GOAL_DIMS = 3  # cos bearing, sin bearing, log(1 + distance [m])
 # Observation keys that only training has (AFSO's alternative audio, the oracle's labels, the goal
 # head's target): never a policy input.
 TRAINING_KEYS = ("alt_spectrogram", "oracle", "goal")
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    hidden: int = 512  # GRU state and the size of every branch's features
-    audio_channels: tuple[int, int, int] = (32, 64, 32)  # AV-WaN: last conv 32
-    map_size: int = 200  # side of the geometric crop fed to the CNN (after pooling)
-    map_pool: int = 1  # the 200 x 200 crop is max-pooled by this factor first (cpu preset: 2)
-    acoustic_crop: int = 20
-    spectrogram_shape: tuple[int, int] = (65, 26)  # (65, 69) at 44.1 kHz
-    depth_shape: tuple[int, int] = (128, 128)
-    depth_max: float = 10.0
-    stop_bias: float = -1.5  # initial logit offset of STOP: an untrained agent explores before it stops
-    spectrogram_scale: float = 10.0  # log1p|STFT| of our sounds has std ~0.1: scaled to ~unit inputs
-    # An auxiliary head on the GRU state that predicts where the goal is (cos, sin of its bearing and
-    # log(1 + metres), :meth:`BatchedNavEnv.goal_vectors`): a dense, supervised signal at every step
-    # that makes the memory localise the sound over steps (cpu recipe; the thesis has none).
-    goal_head: bool = False
 
 
 def _conv_out(size: int, kernel: int, stride: int) -> int:

@@ -11,43 +11,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
 from torch.distributions import Categorical
 
-from avgen_policy.afso import AFSOConfig, info_nce, sample_indices
+from avgen_policy.afso import info_nce, sample_indices
+from avgen_policy.config import AFSOConfig, PPOConfig
 from avgen_policy.imitation import imitation_loss
 from avgen_policy.networks import TRAINING_KEYS, RecurrentPolicy, prepare_spectrogram
-
-
-@dataclass(frozen=True)
-class PPOConfig:
-    num_envs: int = 5
-    num_steps: int = 150
-    epochs: int = 4
-    minibatches: int = 1
-    lr: float = 2.5e-4
-    clip: float = 0.1
-    value_coef: float = 0.5
-    entropy_coef: float = 0.02  # AV-NAV: 0.20
-    max_grad_norm: float = 0.5
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    adam_eps: float = 1e-5
-    updates: int = 10000
-    linear_decay: bool = True
-    lr_floor: float = 0.0  # the decay stops at this share of lr and clip (0: down to 0, as ss_baselines)
-    goal_coef: float = 0.0  # weight of the goal head's loss (needs model.goal_head; the thesis has none)
-    clipped_value_loss: bool = True
-    normalize_advantages: bool = True
-
-    def __post_init__(self) -> None:
-        if self.num_envs % self.minibatches:
-            raise ValueError(f"num_envs ({self.num_envs}) must be divisible by minibatches ({self.minibatches})")
 
 
 class Rollout:

@@ -50,7 +50,7 @@ from avgen_policy import checkpoint
 from avgen_policy.agent import Agent, to_tensors
 from avgen_policy.builders import build_env, build_library, build_policy, training_sampler
 from avgen_policy.config import AgentConfig
-from avgen_policy.devices import backend_for, local_rank, resolve_device
+from avgen_policy.devices import backend_for, local_rank, resolve_device, torchrun_world
 from avgen_policy.evaluation import evaluate
 from avgen_policy.imitation import mix_actions
 from avgen_policy.ppo import PPO, Rollout
@@ -605,26 +605,6 @@ def lost_peer(exc: BaseException) -> bool:
     RuntimeErrors naming its transport; NCCL and the store raise DistErrors)."""
     text = str(exc)
     return isinstance(exc, dist.DistError) or ("gloo" in text and ("closed by peer" in text or "Connection" in text))
-
-
-def torchrun_world() -> tuple[int, int] | None:
-    """(rank, world size) when this process was started by torchrun (or another launcher that sets
-    torch.distributed's environment), else None."""
-    keys = ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_ADDR", "MASTER_PORT")
-    present = [k for k in keys if k in os.environ]
-    if not present:
-        return None
-    if len(present) < len(keys):
-        missing = ", ".join(k for k in keys if k not in os.environ)
-        raise checkpoint.CheckpointError(
-            f"torch.distributed's environment is incomplete ({missing} not set); start the run with torchrun"
-            " or unset RANK / WORLD_SIZE / LOCAL_RANK / MASTER_ADDR / MASTER_PORT"
-        )
-    try:
-        rank, world = int(os.environ["RANK"]), int(os.environ["WORLD_SIZE"])
-    except ValueError:
-        raise checkpoint.CheckpointError("RANK and WORLD_SIZE must be integers") from None
-    return rank, world
 
 
 def run_under_torchrun(

@@ -91,7 +91,7 @@ def smoke_config(lr: float = 1e-3, steps: int = 16):
             "afso": {"batch": 64},
             "imitation": {"updates": 0},  # pure PPO: what this checks is that PPO learns
             "augment": {"generated": 0.0},  # the thesis' augmentation only, as the margins were measured
-            # validation runs once at the end; it is not what this test checks
+            # no validation (``train`` turns off the one at the end): it is not what this test checks
             "train": {"val_every": 10**6, "val_episodes": 4, "checkpoint_every": 50, "seed": 0},
         },
     )
@@ -99,6 +99,9 @@ def smoke_config(lr: float = 1e-3, steps: int = 16):
 
 def train(cfg, out: Path, episodes, updates: int | None = None) -> Path:
     trainer = Trainer(cfg, out, progress=False, episodes=episodes, max_updates=updates)
+    # no validation at the end (4 val_unheard episodes of up to 500 steps): the checks are on
+    # train.csv and on last.pt, whose weights validation cannot change
+    trainer.validate_at_end = False
     out.mkdir(parents=True, exist_ok=True)
     trainer.save("init.pt")  # the initial weights: what "learned nothing" looks like
     trainer.run()

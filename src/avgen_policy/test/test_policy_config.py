@@ -144,3 +144,24 @@ def test_weights_of_another_shape_or_network_are_a_clear_error(tmp_path):
         checkpoint.load_weights(build_policy(cfg), gen_data, tmp_path / "g.pt", "an av_wan")
     checkpoint.load_weights(policy, {"model": before}, tmp_path / "same.pt", "the av_wan net")  # fits: no error
     assert all(torch.equal(v, before[k]) for k, v in policy.state_dict().items())
+
+
+def test_reading_a_config_and_refusing_bad_arguments_do_not_import_torch():
+    """Every command reads its config first; a typo must fail in a fraction of a second, not after
+    torch's seconds of start-up (the config's sections live outside the torch modules)."""
+    import subprocess
+    import sys
+
+    script = (
+        "import sys\n"
+        "from avgen_policy.config import load_config\n"
+        "load_config('av_gen', 'cpu', {})\n"
+        "from avgen_policy.tools import train\n"
+        "rc = train.main(['--config', 'av_gem'])\n"
+        "assert rc == 1, rc\n"
+        "print('torch' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False", "reading a config or refusing a bad one imported torch"
+    assert "unknown config 'av_gem'" in r.stderr

@@ -10,8 +10,9 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from avgen_policy.networks import AVWaN, ModelConfig
-from avgen_policy.ppo import PPO, PPOConfig, Rollout
+from avgen_policy.config import ModelConfig, PPOConfig
+from avgen_policy.networks import AVWaN
+from avgen_policy.ppo import PPO, Rollout
 from avgen_policy.trainer import gather_episodes
 
 SMALL = ModelConfig(hidden=16, map_size=48, audio_channels=(4, 4, 4))

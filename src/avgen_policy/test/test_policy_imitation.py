@@ -11,9 +11,9 @@ import pytest
 import torch
 
 from avgen_planner.planner import STOP_INDEX
-from avgen_policy.config import load_config
+from avgen_policy.config import ImitationConfig, load_config
 from avgen_policy.evaluation import evaluate
-from avgen_policy.imitation import ImitationConfig, imitation_loss, mix_actions
+from avgen_policy.imitation import imitation_loss, mix_actions
 from avgen_policy.trainer import Trainer
 from avgen_policy.waypoint_env import WaypointEnv, WaypointEnvConfig
 from avgen_sim.episodes import load_split

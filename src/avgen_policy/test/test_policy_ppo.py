@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from avgen_policy.agent import Agent
-from avgen_policy.networks import STOP_INDEX, AVNav, AVWaN, ModelConfig
-from avgen_policy.ppo import PPO, PPOConfig, Rollout, explained_variance, gae, ppo_losses
+from avgen_policy.config import ModelConfig, PPOConfig
+from avgen_policy.networks import STOP_INDEX, AVNav, AVWaN
+from avgen_policy.ppo import PPO, Rollout, explained_variance, gae, ppo_losses
 
 SMALL = ModelConfig(hidden=16, map_size=48, audio_channels=(4, 4, 4))
 

@@ -27,8 +27,7 @@ import yaml
 
 from avgen_common.config import ConfigError, to_dict
 from avgen_policy.config import available, load_config
-from avgen_policy.devices import resolve_device
-from avgen_policy.trainer import RunLock, check_run_folder, run_under_torchrun, torchrun_world, train
+from avgen_policy.devices import resolve_device, torchrun_world
 from avgen_sim.cli import tool
 
 
@@ -104,6 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(to_dict(config), indent=1))
         return 0
     resolve_device(config.train.device)  # a device this machine lacks: one line, before anything is written
+    # the trainer (and torch, seconds of start-up) only once the arguments and the config are good
+    from avgen_policy.trainer import RunLock, check_run_folder, run_under_torchrun, train
+
     seed = config.train.seed if args.seed is None else args.seed
     out = args.out or f"runs/{config.name}_{args.preset}_s{seed}"
     command = ["ros2", "run", "avgen_policy", "train", *(sys.argv[1:] if argv is None else argv)]
