@@ -80,6 +80,11 @@ class PoseBuffer:
         i = bisect.bisect_left(self.stamps, t)
         del self.stamps[:i], self.poses[:i]
 
+    def drop_after(self, t: float) -> None:
+        """Forget the poses stamped after ``t`` (of a clock that was restarted)."""
+        i = bisect.bisect_right(self.stamps, t)
+        del self.stamps[i:], self.poses[i:]
+
     def clear(self) -> None:
         self.stamps.clear()
         self.poses.clear()
@@ -122,6 +127,11 @@ class Pairing:
     def drop_before(self, t: float) -> None:
         """Forget the observations stamped before ``t``."""
         for key in [k for k, (s, _) in self.pending.items() if s < t]:
+            del self.pending[key]
+
+    def drop_after(self, t: float) -> None:
+        """Forget the observations stamped after ``t`` (of a clock that was restarted)."""
+        for key in [k for k, (s, _) in self.pending.items() if s > t]:
             del self.pending[key]
 
     def clear(self) -> None:
@@ -252,14 +262,25 @@ class EpisodeGate:
         self.episode_id: str | None = None
         self.start: float | None = None  # first stamp of the current episode
         self.newest: float | None = None  # newest status stamp
+        self.restarts = 0  # times the status stamps went back: a restarted simulator, a bag played again
+
+    def went_back(self, stamp: float) -> bool:
+        """Whether a status of ``stamp`` is earlier than the newest one: statuses come in order
+        on their one topic, so the clock was restarted (a new simulator, a bag played again)."""
+        return self.newest is not None and stamp < self.newest - self.EPS
 
     def status(self, episode_id: str, stamp: float, step: int) -> float | None:
         """Record a status (``step`` actions into its episode); returns the start stamp of a
-        newly announced episode, else None."""
+        newly announced episode, else None. A status earlier than the newest starts a new run,
+        even with the same episode id: what was stamped before it is of another clock."""
         started = None
-        if episode_id != self.episode_id:
+        back = self.went_back(stamp)
+        if episode_id != self.episode_id or back:
             self.episode_id = episode_id
             self.start = started = stamp - step * self.seconds_per_step
+        if back:
+            self.restarts += 1
+            self.newest = stamp
         self.newest = stamp if self.newest is None else max(self.newest, stamp)
         return started
 
@@ -346,14 +367,21 @@ class DecisionSync:
 
         A new episode resets the memory unless every decision since the last reset was already on
         a stamp of this episode: before the first status arrives every stamp counts as known, so
-        a node that joined late may have decided on the new episode's first steps already."""
+        a node that joined late may have decided on the new episode's first steps already. A
+        status whose stamp went back (a restarted simulator) always resets, and forgets every
+        input, request and answer stamped after it too: they are of the run that ended, and would
+        otherwise be mixed into the new run's decisions once its clock reaches their stamps."""
+        back = self.gate.went_back(t)
         start = self.gate.status(episode_id, t, step)
         reset = False
         if start is not None:
-            reset = self.first_decision is None or self.gate.before_start(self.first_decision)
+            reset = back or self.first_decision is None or self.gate.before_start(self.first_decision)
             if reset:
                 self.first_decision = None
-            gone = self.gate.before_start
+
+            def gone(k: float) -> bool:
+                return self.gate.before_start(k) or (back and k > t + EpisodeGate.EPS)
+
             if self.pending is not None and gone(self.pending[1]):
                 self.pending = None
             self.answers = {k: v for k, v in self.answers.items() if not gone(k[1])}
@@ -450,13 +478,20 @@ class StepSync:
     ) -> tuple[bool, list[tuple[float, Any, np.ndarray]]]:
         """An /avgen/episode status: (whether the caller must reset, the steps now ready);
         ``last_acted`` is the stamp of the last step the caller acted on."""
+        back = self.gate.went_back(t)
         start = self.gate.status(episode_id, t, step)
         reset = False
         if start is not None:
-            gone = self.gate.before_start
-            reset = last_acted is None or gone(last_acted)
+
+            def gone(k: float) -> bool:  # before the new episode, or of the run whose clock ended (back)
+                return self.gate.before_start(k) or (back and k > t + EpisodeGate.EPS)
+
+            reset = back or last_acted is None or gone(last_acted)
             self.poses.drop_before(start - self.poses.tolerance)
             self.pairing.drop_before(start - EpisodeGate.EPS)
+            if back:
+                self.poses.drop_after(t + self.poses.tolerance)
+                self.pairing.drop_after(t + EpisodeGate.EPS)
             if self.deferred is not None and gone(self.deferred[0]):
                 self.deferred = None
         ready = []

@@ -123,6 +123,47 @@ def test_decisions_made_before_the_first_status_are_not_wiped_by_it():
     assert reset
 
 
+def test_a_restarted_simulator_resets_the_memory_and_forgets_the_ended_runs_stamps():
+    """A sim_node killed at t=20 and restarted starts its clock at 0 again, maybe with the same
+    episode id: the policy's memory is reset, and what the dead run left (stamped 15..20) is not
+    mixed into the new run's decisions when its clock reaches those stamps."""
+    sync = DecisionSync(waypoints=True)
+    sync.episode("test_unheard/3", 0.0, 0)
+    for t in range(15, 21):
+        sync.episode("test_unheard/3", float(t), t)
+        _feed(sync, float(t))
+        (d,) = sync.request(t, float(t), "old")
+        sync.answered(d, f"w{t}")
+    _feed(sync, 21.0, ("audio", "odom"))  # a step the dead run never finished
+    sync.request(21, 21.0, "old, unanswered")
+    _feed(sync, 0.0, ("audio",))  # the new run's first audio, before its status
+    reset, ready = sync.episode("test_unheard/3", 0.0, 0)  # the same episode id, started again
+    assert reset and ready == [] and sync.gate.restarts == 1
+    assert sync.pending is None and sync.answers == {}
+    assert all(max(s, default=0.0) == 0.0 for s in sync.streams.values())
+    assert sync.streams["audio"] == {0.0: "audio@0.0"}  # the new run's own input is kept
+    for t in range(1, 18):  # the new run reaches the old stamps: each decision is on its own inputs
+        sync.episode("test_unheard/3", float(t), t)
+        assert sync.request(100 + t, float(t), "new") == []  # nothing of t in yet, not the dead run's
+        inputs = {n: f"new {n}@{t}" for n in WAYPOINT_INPUTS}
+        out = [o for n, v in inputs.items() for o in sync.add(n, float(t), v)]
+        assert len(out) == 1 and out[0].inputs == inputs
+        sync.answered(out[0], f"n{t}")
+    reset, _ = sync.episode("test_unheard/3", 18.0, 18)  # forward again: the same run
+    assert not reset and sync.gate.restarts == 1
+
+
+def test_a_status_repeated_with_its_own_stamp_is_not_a_restart():
+    sync = DecisionSync(waypoints=True)
+    sync.episode("a", 5.0, 5)
+    _feed(sync, 5.0)
+    (d,) = sync.request(1, 5.0, "req")
+    sync.answered(d, "w")
+    reset, _ = sync.episode("a", 5.0, 5)  # the sim's republish of the same step
+    assert not reset and sync.gate.restarts == 0
+    assert sync.request(1, 5.0, "req") == [Repeat("w")]
+
+
 # -- StepSync: the planner's side ------------------------------------------------------------------
 
 
@@ -157,6 +198,24 @@ def test_a_new_episode_forgets_older_steps_and_resets_unless_already_acted_on_in
     assert len(late.grid(10.0, "g")) == 1
     reset, _ = late.episode("b", 11.0, 1, last_acted=10.0)
     assert not reset
+
+
+def test_a_restarted_clock_resets_the_planner_and_drops_the_ended_runs_steps():
+    s = StepSync()
+    s.episode("a", 0.0, 0, None)
+    for t in range(10, 13):
+        s.episode("a", float(t), t, last_acted=float(t - 1))
+        s.odom(float(t), pose(0.1 * t))
+        s.grid(float(t), f"old {t}")
+    s.grid(13.0, "old 13, waiting for its pose")
+    s.odom(0.0, pose())  # the new run's first pose, before its status
+    reset, ready = s.episode("a", 0.0, 0, last_acted=12.0)
+    assert reset and ready == []
+    assert max(s.poses.stamps) == 0.0 and s.pairing.pending == {}
+    assert [(t, g) for t, g, _ in s.grid(0.0, "new 0")] == [(0.0, "new 0")]
+    s.episode("a", 13.0, 13, last_acted=0.0)
+    _, ready = s.odom(13.0, pose(1.3))
+    assert ready == []  # the dead run's grid of t=13 was forgotten, not paired with the new pose
 
 
 def test_an_odometry_jump_is_reported():
