@@ -150,6 +150,10 @@ class LoopConfig:
     val_every: int = 100  # updates between validations on val_unheard
     val_episodes: int = 100
     checkpoint_every: int = 25  # updates
+    # Every N updates a copy of the checkpoint stays, as snapshots/u<update>.pt (0: none): the run
+    # validates on few episodes, so the model to ship is chosen afterwards on more
+    # (``ship_model --checkpoint FILE --selected-by``).
+    keep_every: int = 0
     max_minutes: float = 0.0  # wall-clock budget (0: none); the run stops cleanly when it is spent
     # Data-parallel processes (DD-PPO), each stepping ppo.num_envs envs: a preset sized for a machine says
     # how many of its cores one run uses; ``train --nproc N`` overrides it.
@@ -164,6 +168,8 @@ class LoopConfig:
     def __post_init__(self) -> None:
         if self.nproc < 1:
             raise ValueError(f"nproc must be at least 1, got {self.nproc}")
+        if self.keep_every < 0:
+            raise ValueError(f"keep_every must be at least 0 (0: no snapshots), got {self.keep_every}")
         check_spec(self.device)
 
 

@@ -222,8 +222,14 @@ class Trainer:
         # TensorBoard's step is the decision count: what a killed run logged after last.pt is hidden
         self._tb_purge_step = self.decisions + 1
 
-    def save(self, name: str = "last.pt", ranks_rng: list[dict] | None = None) -> Path:
-        return checkpoint.save(self.out / name, self._payload(ranks_rng))
+    def save(self, name: str = "last.pt", ranks_rng: list[dict] | None = None, keep: bool = False) -> Path:
+        """Write checkpoint ``name``; with ``keep`` also its copy snapshots/u<update>.pt."""
+        payload = self._payload(ranks_rng)
+        path = checkpoint.save(self.out / name, payload)
+        if keep:
+            (self.out / "snapshots").mkdir(exist_ok=True)
+            checkpoint.save(self.out / "snapshots" / f"u{self.ppo.update_count}.pt", payload)
+        return path
 
     # -- logging --------------------------------------------------------------------------------
     def _csv(self, name: str, fields: list[str], row: dict) -> None:
@@ -293,7 +299,8 @@ class Trainer:
                 out_of_time = self._out_of_time()
                 n = self.ppo.update_count
                 validating = n % cfg.train.val_every == 0 or (n == total and self.validate_at_end) or out_of_time
-                saving = n % cfg.train.checkpoint_every == 0 or n == total or out_of_time
+                keeping = cfg.train.keep_every > 0 and n % cfg.train.keep_every == 0
+                saving = n % cfg.train.checkpoint_every == 0 or n == total or out_of_time or keeping
                 if self.rank != 0:
                     if validating:
                         self.validate()  # this process's share; process 0 logs the gathered means
@@ -306,7 +313,7 @@ class Trainer:
                 if validating:
                     self._validate_and_log(writer)
                 if saving:
-                    self.save(ranks_rng=self._gather_rng_states())
+                    self.save(ranks_rng=self._gather_rng_states(), keep=keeping)
                 if out_of_time:
                     bar.write(f"time budget of {cfg.train.max_minutes} min spent after {n} updates: stopping")
                     break

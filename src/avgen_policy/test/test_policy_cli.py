@@ -220,6 +220,59 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     )
 
 
+def test_ship_model_ships_a_copy_taken_mid_run_with_the_logs_up_to_it(
+    av_wan_run: Path, tmp_path: Path, monkeypatch
+) -> None:
+    """A checkpoint file chosen after the run (on more validation episodes than train's) is shipped
+    with what made it: the card names the choice, and its validation rows and curves end there."""
+    from avgen_policy.tools import ship_model
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    header = "update,decisions,elapsed_s,reward,spl,sr,distance_to_goal\n"
+    (run_dir / "train.csv").write_text(
+        header + "".join(f"{u},{256 * u},{10.0 * u},{u},0.1,0.2,3.0\n" for u in range(1, 101))
+    )
+    (run_dir / "val.csv").write_text(
+        "update,decisions,elapsed_s,episodes,spl,sr,sna,distance_to_goal\n"
+        + "".join(f"{u},{256 * u},{10.0 * u},50,0.1,0.2,0.1,4.0\n" for u in (25, 50, 75, 100))
+    )
+    data, _ = checkpoint.load(av_wan_run / "last.pt")
+    (run_dir / "snap").mkdir()
+    checkpoint.save(run_dir / "snap" / "u50.pt", {**data, "update": 50, "decisions": 12800})
+    checkpoint.save(run_dir / "last.pt", {**data, "update": 100, "decisions": 25600})
+    fake = {"episodes": 1, **{k: {"mean": 0.5, "ci95": [0.1, 0.9]} for k in ("sr", "spl", "sna")}}
+    fake["distance_to_goal"] = {"mean": 1.0, "ci95": [0.5, 1.5]}
+    monkeypatch.setattr(ship_model, "evaluate_splits", lambda *a: {s: dict(fake) for s in ship_model.SPLITS})
+    drawn = []  # the last update of each curve drawn (train, val), instead of drawing PNGs
+    monkeypatch.setattr(
+        ship_model.curves,
+        "draw",
+        lambda logs, out, **kw: drawn.append([(g.train["update"].max(), g.val["update"].max()) for g in logs]),
+    )
+
+    base = ["--run", str(run_dir), "--name", "mid", "--out", str(tmp_path / "models")]
+    assert ship_model.main([*base, "--checkpoint", "snap/u50.pt"]) == 1  # how it was chosen must be said
+    assert not (tmp_path / "models" / "mid.json").exists()
+    assert ship_model.main([*base, "--checkpoint", "snap/u60.pt", "--selected-by", "x"]) == 1  # no such file
+    why = "best SR on 200 val_unheard episodes among copies every 25 updates"
+    assert ship_model.main([*base, "--checkpoint", "snap/u50.pt", "--selected-by", why]) == 0
+    card = json.loads((tmp_path / "models" / "mid.json").read_text())
+    assert card["provenance"]["update"] == 50 and card["provenance"]["selected_by"] == why
+    assert [int(r["update"]) for r in card["validation"]] == [25, 50]
+    assert int(card["last_train_row"]["update"]) == 50 and card["logs_upto"] == 50
+    md = (tmp_path / "models" / "mid.md").read_text()
+    assert f"- checkpoint: update 50 of `{run_dir / 'snap' / 'u50.pt'}` ({why}); the logs below end at update 50" in md
+    assert "75: " not in md.split("- validation during training")[1].splitlines()[0]
+    assert any("--selected-by" in c and "--checkpoint snap/u50.pt" in c for c in card["commands"])
+    assert drawn == [[(50, 50)], [(50, 50)]]  # both PNGs (against decisions and minutes) end there too
+    # the default (best.pt, else last.pt) still shows the whole run
+    assert ship_model.main([*base, "--checkpoint", "last"]) == 0
+    card = json.loads((tmp_path / "models" / "mid.json").read_text())
+    assert card["provenance"]["update"] == 100 and len(card["validation"]) == 4 and card["logs_upto"] is None
+    assert drawn[-1] == [(100, 100)]
+
+
 def test_shipped_cards_are_ship_models_and_point_to_the_reasons_of_the_presets() -> None:
     """A regenerated card keeps nothing written by hand, so the reasons behind the presets live in
     docs/presets.md and every card points there."""

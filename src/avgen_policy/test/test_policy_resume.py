@@ -12,22 +12,23 @@ import pytest
 import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+from avgen_common.config import ConfigError
 from avgen_policy import checkpoint
 from avgen_policy.config import load_config
 from avgen_policy.trainer import Trainer, drop_rows_after
 
 
+def _overrides() -> dict:
+    return {
+        "env": {"num_scenes": 2, "max_steps": 40},
+        "ppo": {"num_envs": 2, "num_steps": 4, "minibatches": 1, "updates": 10},
+        "model": {"hidden": 16},
+        "train": {"val_every": 3, "val_episodes": 2, "checkpoint_every": 2, "nproc": 1},
+    }
+
+
 def _cfg():
-    return load_config(
-        "av_wan",
-        "cpu",
-        {
-            "env": {"num_scenes": 2, "max_steps": 40},
-            "ppo": {"num_envs": 2, "num_steps": 4, "minibatches": 1, "updates": 10},
-            "model": {"hidden": 16},
-            "train": {"val_every": 3, "val_episodes": 2, "checkpoint_every": 2, "nproc": 1},
-        },
-    )
+    return load_config("av_wan", "cpu", _overrides())
 
 
 def _rows(path: Path) -> list[dict]:
@@ -95,3 +96,19 @@ def test_drop_rows_after(tmp_path: Path) -> None:
     assert drop_rows_after(log, 2) == 1
     assert log.read_text().splitlines() == ["update,reward", "1,-3.0", "2,-2.5"]
     assert drop_rows_after(log, 5) == 0 and drop_rows_after(tmp_path / "missing.csv", 1) == 0
+
+
+def test_snapshots_keep_a_copy_of_the_checkpoint_every_keep_every_updates(tmp_path: Path) -> None:
+    """train.keep_every: the copies that ship_model --checkpoint FILE chooses among after the run."""
+    cfg = load_config("av_wan", "cpu", {**_overrides(), "train": {**_overrides()["train"], "keep_every": 3}})
+    run = tmp_path / "run"
+    Trainer(cfg, run, progress=False, max_updates=6).run()
+    assert sorted(p.name for p in (run / "snapshots").iterdir()) == ["u3.pt", "u6.pt"]
+    at3, _ = checkpoint.load(run / "snapshots" / "u3.pt")
+    at6, _ = checkpoint.load(run / "snapshots" / "u6.pt")
+    last, _ = checkpoint.load(run / "last.pt")
+    assert at3["update"] == 3 and at6["update"] == last["update"] == 6
+    assert all(torch.equal(v, last["model"][k]) for k, v in at6["model"].items())
+    assert not all(torch.equal(v, at6["model"][k]) for k, v in at3["model"].items())  # it trained in between
+    with pytest.raises(ConfigError, match="keep_every must be at least 0"):
+        load_config("av_wan", "cpu", {"train": {"keep_every": -1}})

@@ -10,6 +10,12 @@ folder (default: avgen_policy/models/ of the source tree):
   <name>.json  the model card: config, seed, source run, wall time, decisions, metrics with 95 % CIs
   <name>.md    the same for humans, with the commands that reproduce every number
 
+  ros2 run avgen_policy ship_model --run runs/av_gen_cpu_s0 --name av_gen --checkpoint runs/av_gen_cpu_s0/snap/u275.pt \
+      --selected-by "best SR on 200 val_unheard episodes among copies every 25 updates"
+
+ships a checkpoint file taken during the run (the validation in train is on few episodes): the
+card says how it was chosen, and its logs, curves and plateau test end at that update.
+
   ros2 run avgen_policy ship_model --reevaluate av_gen --episodes 1000 --nproc 2
 
 re-evaluates a shipped model on the first N episodes of each test split and rewrites the
@@ -22,6 +28,7 @@ import argparse
 import csv
 import json
 import os
+import shlex
 import tempfile
 import time
 from pathlib import Path
@@ -43,7 +50,13 @@ PRESETS_POINTER = (
 
 
 def pick_checkpoint(run: Path, which: str = "best") -> Path:
-    """``best``: best.pt, else last.pt; ``last``: last.pt only."""
+    """``best``: best.pt, else last.pt; ``last``: last.pt only; anything else: a checkpoint file
+    (a copy of last.pt taken during the run, say), as given or inside the run folder."""
+    if which not in ("best", "last"):
+        for path in (Path(which), run / which):
+            if path.is_file():
+                return path
+        raise AvgenError(f"--checkpoint {which}: no such file (nor in {run}); give best, last or a checkpoint file")
     names = ("best.pt", "last.pt") if which == "best" else ("last.pt",)
     for name in names:
         if (run / name).exists():
@@ -92,21 +105,28 @@ def train_commands(run: Path, name: str, preset: str, seed: int) -> list[str]:
     return [f"ros2 run avgen_policy train --config {name} --preset {preset} --seed {seed} --out {run}"]
 
 
-def last_row(path: Path) -> dict:
-    if not path.exists():
-        return {}
-    rows = list(csv.DictReader(path.read_text().splitlines()))
-    return rows[-1] if rows else {}
+def all_rows(path: Path, upto: int | None = None) -> list[dict]:
+    """The CSV's rows, those of updates after ``upto`` left out (None: all)."""
+    rows = list(csv.DictReader(path.read_text().splitlines())) if path.exists() else []
+    return [r for r in rows if upto is None or int(r["update"]) <= upto]
 
 
-def all_rows(path: Path) -> list[dict]:
-    return list(csv.DictReader(path.read_text().splitlines())) if path.exists() else []
+def run_log(run: Path, upto: int | None = None) -> curves.RunLog:
+    """The run's logs up to update ``upto``: a checkpoint taken mid-run is shown with the training
+    that made it, not with what came after."""
+    log = curves.load_run(run)
+    if upto is None:
+        return log
+    keep_train = log.train["update"] <= upto
+    train = {k: v[keep_train] for k, v in log.train.items()}
+    val = {k: v[log.val["update"] <= upto] for k, v in log.val.items()} if "update" in log.val else log.val
+    return curves.RunLog(log.name, train, val)
 
 
-def run_plateau(run: Path) -> dict | None:
+def run_plateau(run: Path, upto: int | None = None) -> dict | None:
     """The plateau test of the run's training reward (None for a folder without training logs)."""
     try:
-        return curves.plateau(curves.load_run(run))
+        return curves.plateau(run_log(run, upto))
     except curves.RunLogError:
         return None
 
@@ -170,7 +190,10 @@ def markdown(card: dict) -> str:
         + (f" (of {p.get('episodes_of', 'process 0')})" if p.get("processes", 1) > 1 else "")
         + ", "
         f"{p['wall_time_s'] / 60:.1f} min wall ({card['training_machine']})",
-        f"- checkpoint: update {p['update']} of `{p['source']}` (best SPL on val_unheard: {p['best_val_spl']:.3f})",
+        f"- checkpoint: update {p['update']} of `{p['source']}` ("
+        + (p.get("selected_by") or f"best SPL on val_unheard: {p['best_val_spl']:.3f}")
+        + ")"
+        + (f"; the logs below end at update {p['update']}" if card.get("logs_upto") else ""),
         "- validation during training (val_unheard; update: SR / SPL / distance to goal m): "
         + (
             ", ".join(
@@ -222,10 +245,10 @@ def markdown(card: dict) -> str:
     return "\n".join(lines)
 
 
-def draw_curves(run: Path, out: Path) -> str | None:
+def draw_curves(run: Path, out: Path, upto: int | None = None) -> str | None:
     """Learning curves PNG beside the card: against decisions (left) and wall time (right)."""
     try:
-        log = curves.load_run(run)
+        log = run_log(run, upto)
     except curves.RunLogError:
         return None
     curves.draw([log], out.with_name(out.stem + "_decisions.png"), x_axis="decisions")
@@ -252,9 +275,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--nproc", type=int, default=1, help="evaluation processes")
     p.add_argument(
         "--checkpoint",
-        choices=("best", "last"),
         default="best",
-        help="ship best.pt (best on val_unheard; the default, last.pt when there is none) or last.pt",
+        metavar="best|last|FILE",
+        help="ship best.pt (best on val_unheard; the default, last.pt when there is none), last.pt, or a "
+        "checkpoint file taken during the run (its card's logs and curves then end at its update)",
+    )
+    p.add_argument(
+        "--selected-by",
+        metavar="TEXT",
+        help="how the checkpoint was chosen, for the card (e.g. 'best SR on the first 200 val_unheard episodes "
+        "among copies every 25 updates'); needed with a checkpoint FILE",
     )
     p.add_argument("--out", type=Path, default=SOURCE_MODELS, help=f"model folder (default {SOURCE_MODELS})")
     args = p.parse_args(argv)
@@ -267,8 +297,15 @@ def main(argv: list[str] | None = None) -> int:
     if not args.name.isidentifier():
         raise AvgenError(f"--name must be a plain identifier such as av_gen, got {args.name!r}")
     source = pick_checkpoint(args.run, args.checkpoint)
+    chosen = args.checkpoint not in ("best", "last")
+    if chosen and not (args.selected_by or "").strip():
+        raise AvgenError("a checkpoint FILE needs --selected-by: the card must say how it was chosen")
     data, config = checkpoint.load(source)
     payload = shipped_payload(data, source)
+    if args.selected_by:
+        payload["provenance"]["selected_by"] = args.selected_by.strip()
+    upto = payload["provenance"]["update"] if chosen else None
+    rows = all_rows(args.run / "train.csv", upto)
     args.out.mkdir(parents=True, exist_ok=True)
     model_path = checkpoint.save(args.out / f"{args.name}.pt", payload)
     evaluation = evaluate_splits(model_path, args.episodes, args.nproc)
@@ -280,18 +317,20 @@ def main(argv: list[str] | None = None) -> int:
         "file": model_path.name,
         "provenance": payload["provenance"],
         "training_machine": f"{machine.cpu_model()}, {os.cpu_count()} cores, no GPU (the machine that shipped it)",
-        "curves": draw_curves(args.run, args.out / f"{args.name}_learning_curves.png"),
-        "last_train_row": last_row(args.run / "train.csv"),
-        "last_val_row": last_row(args.run / "val.csv"),
-        "validation": all_rows(args.run / "val.csv"),
-        "plateau": run_plateau(args.run),
+        "curves": draw_curves(args.run, args.out / f"{args.name}_learning_curves.png", upto),
+        "logs_upto": upto,
+        "last_train_row": rows[-1] if rows else {},
+        "last_val_row": (all_rows(args.run / "val.csv", upto) or [{}])[-1],
+        "validation": all_rows(args.run / "val.csv", upto),
+        "plateau": run_plateau(args.run, upto),
         "evaluation": evaluation,
         "config": to_dict(config),
         "departures": departures(config),
         "commands": [
             *train_commands(args.run, config.name, preset, payload["provenance"]["seed"]),
             f"ros2 run avgen_policy ship_model --run {args.run} --name {args.name} --episodes {args.episodes}"
-            + (f" --checkpoint {args.checkpoint}" if args.checkpoint != "best" else ""),
+            + (f" --checkpoint {args.checkpoint}" if args.checkpoint != "best" else "")
+            + (f" --selected-by {shlex.quote(args.selected_by)}" if args.selected_by else ""),
             *evaluate_commands(args.name, args.episodes),
         ],
         "shipped_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
