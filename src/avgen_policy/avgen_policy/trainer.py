@@ -13,6 +13,9 @@ CSVs' rewrites are written to a temporary file, fsynced and renamed, rows are fs
 appended; a resume drops a row torn by a kill and the temporary files a kill left. What is not
 restored: the episodes in progress, the GRU states and DAgger's replay of earlier rollouts, so a
 resumed run follows the same schedule as an uninterrupted one but not its exact trajectories.
+A resume needs the run's own config, except that it may raise the budget (:data:`BUDGET_KEYS`):
+a finished run goes on for longer, its schedules spanning the new ``ppo.updates`` from there on.
+``train.keep_every`` keeps copies of ``last.pt`` in ``snapshots/`` to choose the shipped model among.
 
 ``--nproc N`` runs N processes of decentralised data-parallel PPO (DD-PPO): each process steps
 its own environments, gradients are averaged by DistributedDataParallel over
@@ -200,7 +203,7 @@ class Trainer:
     def _resume(self) -> None:
         path = self.out / "last.pt"
         data, config = checkpoint.load(path, expect_agent=self.config.agent)
-        check_same_config(path, config, self.config)
+        check_same_config(path, config, self.config, int(data["update"]))
         self.policy.load_state_dict(data["model"])
         self.ppo.optimizer.load_state_dict(data["optimizer"])
         self.ppo.update_count = int(data["update"])
@@ -646,7 +649,7 @@ def run_under_torchrun(
         lock = RunLock(out_dir)
         if rank == 0:
             try:
-                check_run_folder(config, out_dir, resume)
+                check_run_folder(config, out_dir, resume, announce=True)
                 lock.__enter__()
                 with open(Path(out_dir) / "command.txt", "a") as f:
                     f.write(command + "\n")
@@ -680,26 +683,55 @@ def config_changes(before: AgentConfig, after: AgentConfig) -> list[tuple[str, o
     return [(key, a[key], b[key]) for key in a if a[key] != b[key]]
 
 
-def check_same_config(path: Path, saved: AgentConfig, config: AgentConfig) -> None:
-    """A resume must continue the run it finds: refuse, naming the first key that differs."""
-    changed = config_changes(saved, config)
+# What a resume may raise: the run's budget, not its recipe. A finished run (or one stopped by its
+# time budget) goes on for longer; the lr and clip schedules then span the new ppo.updates from
+# the resumed update on, and the imitation goes on only if the run is still imitating.
+BUDGET_KEYS = ("ppo.updates", "imitation.updates", "train.max_minutes")
+
+
+def budget_changes(saved: AgentConfig, config: AgentConfig, update: int) -> list[tuple[str, object, object]]:
+    """The budget keys a resume at ``update`` raises (a CheckpointError for one it may not change)."""
+    grown = []
+    for key, was, now in config_changes(saved, config):
+        if key not in BUDGET_KEYS:
+            continue
+        if now < was and not (key == "train.max_minutes" and now == 0):
+            raise checkpoint.CheckpointError(f"a resume may raise {key}, not lower it ({was!r} -> {now!r})")
+        if key == "imitation.updates" and update > was:  # it has done PPO updates already
+            raise checkpoint.CheckpointError(
+                f"imitation.updates: the run stopped imitating at update {was}; a resume cannot start it again"
+            )
+        grown.append((key, was, now))
+    return grown
+
+
+def check_same_config(path: Path, saved: AgentConfig, config: AgentConfig, update: int | None = None) -> list:
+    """A resume must continue the run it finds: refuse, naming the first key that differs. With
+    ``update`` (the checkpoint's), the budget keys may grow: returns those that did."""
+    grown = budget_changes(saved, config, update) if update is not None else []
+    changed = [c for c in config_changes(saved, config) if c not in grown]
     if changed:
         key, was, now = changed[0]
         raise checkpoint.CheckpointError(
             f"{path}: the run was started with another config ({key} was {was!r}, now {now!r}"
             + (f", and {len(changed) - 1} more" if len(changed) > 1 else "")
             + "); resume it with the same --config, --preset, --nproc and --set overrides"
+            + (" (only " + ", ".join(BUDGET_KEYS) + " may grow)" if update is not None else "")
         )
+    return grown
 
 
-def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool) -> None:
-    """Refuse early (before any process starts) to overwrite a run, or to resume another one."""
+def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool, announce: bool = False) -> None:
+    """Refuse early (before any process starts) to overwrite a run, or to resume another one;
+    ``announce``: say which budget keys a resume raises (once, from the command)."""
     last = Path(out_dir) / "last.pt"
     if resume:
         if not last.exists():
             raise checkpoint.CheckpointError(f"{last}: nothing to resume (no checkpoint in {out_dir})")
-        _, saved = checkpoint.load(last, expect_agent=config.agent)
-        check_same_config(last, saved, config)
+        data, saved = checkpoint.load(last, expect_agent=config.agent)
+        for key, was, now in check_same_config(last, saved, config, int(data["update"])):
+            if announce:
+                print(f"train: resuming {out_dir} with a larger budget: {key} {was} -> {now}", flush=True)
     elif last.exists():
         raise checkpoint.CheckpointError(
             f"{out_dir} already holds a run (last.pt); use --resume to continue it or choose another --out"

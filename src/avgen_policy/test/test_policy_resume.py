@@ -15,7 +15,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from avgen_common.config import ConfigError
 from avgen_policy import checkpoint
 from avgen_policy.config import load_config
-from avgen_policy.trainer import Trainer, drop_rows_after
+from avgen_policy.trainer import Trainer, check_run_folder, drop_rows_after
 
 
 def _overrides() -> dict:
@@ -112,3 +112,38 @@ def test_snapshots_keep_a_copy_of_the_checkpoint_every_keep_every_updates(tmp_pa
     assert not all(torch.equal(v, at6["model"][k]) for k, v in at3["model"].items())  # it trained in between
     with pytest.raises(ConfigError, match="keep_every must be at least 0"):
         load_config("av_wan", "cpu", {"train": {"keep_every": -1}})
+
+
+def _with(**sections) -> object:
+    o = _overrides()
+    for name, values in sections.items():
+        o[name] = {**o.get(name, {}), **values}
+    return load_config("av_wan", "cpu", o)
+
+
+def test_a_resume_may_raise_the_budget_of_a_finished_run_and_nothing_else(tmp_path: Path) -> None:
+    """A run that ended (or ran out of time) goes on for longer with a larger ppo.updates,
+    imitation.updates or train.max_minutes; any other change, or a smaller budget, is refused."""
+    run = tmp_path / "run"
+    first = _with(ppo={"updates": 3}, imitation={"updates": 3})
+    Trainer(first, run, progress=False).run()
+    longer = _with(ppo={"updates": 5}, imitation={"updates": 5}, train={"max_minutes": 90.0})
+    check_run_folder(longer, run, resume=True)
+    trainer = Trainer(longer, run, resume=True, progress=False)
+    assert trainer.ppo.update_count == 3
+    trainer.run()
+    rows = _rows(run / "train.csv")
+    assert [r["update"] for r in rows] == ["1", "2", "3", "4", "5"]
+    assert all(float(r["beta"]) > 0 for r in rows)  # still imitating after the resume
+    # the lr decays over the new total from the resumed update on
+    assert float(rows[3]["lr"]) == pytest.approx(longer.ppo.lr * max(1 - 3 / 5, longer.ppo.lr_floor))
+    with pytest.raises(checkpoint.CheckpointError, match=r"may raise ppo.updates, not lower it \(5 -> 4\)"):
+        check_run_folder(_with(ppo={"updates": 4}, imitation={"updates": 4}, train={"max_minutes": 90.0}), run, True)
+    with pytest.raises(checkpoint.CheckpointError, match=r"ppo.lr was .*only ppo.updates, imitation.updates"):
+        check_run_folder(
+            _with(ppo={"updates": 5, "lr": 1e-3}, imitation={"updates": 5}, train={"max_minutes": 90.0}), run, True
+        )
+    ppo_run = tmp_path / "ppo"
+    Trainer(_with(ppo={"updates": 3}, imitation={"updates": 1}), ppo_run, progress=False).run()
+    with pytest.raises(checkpoint.CheckpointError, match="stopped imitating at update 1"):
+        check_run_folder(_with(ppo={"updates": 4}, imitation={"updates": 4}), ppo_run, True)

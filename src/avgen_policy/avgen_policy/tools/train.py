@@ -67,7 +67,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--preset", default="cpu", choices=("cpu", "paper"), help="sizes and step counts (default cpu)")
     p.add_argument("--seed", type=int, help="seed of the run (default: the config's train.seed)")
     p.add_argument("--out", help="run folder (default runs/<config>_<preset>_s<seed>)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its last.pt, with the same config; --set may raise its budget "
+        "(ppo.updates, imitation.updates, train.max_minutes) to let a finished run go on",
+    )
     p.add_argument(
         "--nproc",
         type=int,
@@ -114,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         if launched[0] == 0:
             print(_summary(out, stats))
         return 0
-    check_run_folder(config, out, args.resume)  # before anything is written
+    check_run_folder(config, out, args.resume, announce=True)  # before anything is written
     with RunLock(out):  # another training in this folder: fail before touching command.txt
         with open(Path(out) / "command.txt", "a") as f:  # how the run was started (and resumed): cards cite it
             f.write(shlex.join(command) + "\n")
