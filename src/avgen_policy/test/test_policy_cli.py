@@ -189,11 +189,11 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     assert "entropy 0.02, GAE gamma 0.99 and lambda 0.5" in md
     assert "(linear decay over 300 updates, floor 0.2)" in md
     assert (
-        "- imitation (DAgger on the geodesic waypoint oracle, `avgen_policy.imitation`): the first 200 updates; "
-        "the oracle acts with probability beta, 1 -> 0.5 over 100 updates; PPO from then on" in md
+        "- imitation (DAgger on the geodesic waypoint oracle, `avgen_policy.imitation`): every update; "
+        "the oracle acts with probability beta, 1 -> 0.5 over 100 updates, then held; no PPO updates" in md
     )
     assert card["training_machine"].startswith(machine.cpu_model())
-    assert "- `imitation.updates: 0 -> 200`" in md and "- `model.hidden: 512 -> 128`" in md  # departures named
+    assert "- `imitation.updates: 0 -> 300`" in md and "- `model.hidden: 512 -> 128`" in md  # departures named
     assert not any(d.startswith("train.") for d in card["departures"])
     # a 2-process checkpoint without "metrics_of" predates the gathering of every process's episodes
     assert (
@@ -302,19 +302,20 @@ def test_benchmark_rejects_bad_arguments(args: list[str], needle: str) -> None:
     assert_clear_failure(run("benchmark", *args), needle)
 
 
-def test_benchmark_builds_the_shipped_models_own_heads() -> None:
-    """The shipped av_wan carries the goal head, which the cpu preset leaves off: --weights shipped
-    times that network (and its goal loss) instead of refusing the weights."""
-    from avgen_policy.builders import build_policy
-    from avgen_policy.config import load_config
+def test_benchmark_builds_the_checkpoints_own_heads(tmp_path: Path) -> None:
+    """A checkpoint may carry the goal head, which the cpu preset leaves off: --weights times that
+    network (and its goal loss) instead of refusing the weights; the shipped av_wan fits as it is."""
     from avgen_policy.tools import benchmark
 
-    overrides = benchmark.weights_overrides("av_wan", "cpu", "shipped")
-    assert overrides["model"]["goal_head"] is True and overrides["ppo"]["goal_coef"] > 0
     assert load_config("av_wan", "cpu").model.goal_head is False
+    heads = load_config("av_wan", "cpu", {"model": {"goal_head": True}, "ppo": {"goal_coef": 0.5}})
+    path = checkpoint.save(tmp_path / "goal.pt", checkpoint.model_payload(build_policy(heads), heads))
+    overrides = benchmark.weights_overrides("av_wan", "cpu", str(path))
+    assert overrides == {"model": {"goal_head": True}, "ppo": {"goal_coef": 0.5}}
     cfg = load_config("av_wan", "cpu", overrides)
-    assert benchmark.start_weights(build_policy(cfg), cfg, "shipped").endswith("models/av_wan.pt")
-    assert benchmark.weights_overrides("av_wan", "cpu", None) == {}
+    assert benchmark.start_weights(build_policy(cfg), cfg, str(path)) == str(path)
+    shipped = load_config("av_wan", "cpu", benchmark.weights_overrides("av_wan", "cpu", "shipped"))
+    assert benchmark.start_weights(build_policy(shipped), shipped, "shipped").endswith("models/av_wan.pt")
 
 
 def test_benchmark_times_each_config_with_its_presets_process_count(tmp_path: Path, monkeypatch, capsys) -> None:

@@ -170,10 +170,12 @@ def imitation_text(cfg: dict) -> str:
         return "- imitation: none (pure PPO, as the thesis)"
     span = im.get("beta_updates") or im["updates"]
     oracle = "the shortest-path actions" if cfg.get("agent") == "av_nav" else "the geodesic waypoint oracle"
+    every = im["updates"] >= int((cfg.get("ppo") or {}).get("updates", 0))
     return (
-        f"- imitation (DAgger on {oracle}, `avgen_policy.imitation`): the first {im['updates']} "
-        f"updates; the oracle acts with probability beta, {im['beta_start']:g} -> {im['beta_end']:g} over {span} "
-        "updates; PPO from then on"
+        f"- imitation (DAgger on {oracle}, `avgen_policy.imitation`): "
+        + ("every update" if every else f"the first {im['updates']} updates")
+        + f"; the oracle acts with probability beta, {im['beta_start']:g} -> {im['beta_end']:g} over {span} "
+        + ("updates, then held; no PPO updates" if every else "updates; PPO from then on")
     )
 
 
