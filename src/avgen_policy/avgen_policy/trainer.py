@@ -729,7 +729,7 @@ def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool, ann
         if not last.exists():
             raise checkpoint.CheckpointError(f"{last}: nothing to resume (no checkpoint in {out_dir})")
         data, saved = checkpoint.load(last, expect_agent=config.agent)
-        for key, was, now in check_same_config(last, saved, config, int(data["update"])):
+        for key, was, now in check_same_config(last, saved, config, int(data.get("update", 0))):
             if announce:
                 print(f"train: resuming {out_dir} with a larger budget: {key} {was} -> {now}", flush=True)
     elif last.exists():

@@ -11,10 +11,12 @@ the trained agent gets much closer to the sound than the same network before tra
 A seeded RL run is reproducible only on one CPU's floating-point path (ATen, oneDNN and BLAS
 pick their kernels by processor), so on another machine this is in effect another seed. The
 checks are therefore margins over many episodes that every run crosses and no unlearned policy
-does, not one run's success count: measured on a Xeon over seeds 0-2 with its own kernels and
-seeds 0 and 3 with AVX2 kernels forced (as an EPYC has), the rolling training reward rose by
-5.7 to 9.4 and the stochastic evaluation ended 3.4 to 4.1 m closer than the initial weights
-(margins 3.0 and 1.5). With the learning rate at 0 both differences are exactly 0
+does, not one run's success count (margins 3.0 and 1.5): measured on a 2-core AMD EPYC (AVX2)
+over seeds 0-2, the rolling training reward rose by 4.6 to 6.4 and the stochastic evaluation
+ended 2.75 to 4.25 m closer than the initial weights, learning from about update 30. (With STOP
+at the network's default bias the same seed 0 had only begun to learn at update 90 there; a Xeon
+had measured 5.7-9.4 and 3.4-4.1 m with that bias.) With the learning rate at 0 the distance
+difference is exactly 0 and the reward gain below the margin
 (``test_smoke_checks_fail_when_nothing_is_learned``).
 """
 
@@ -87,7 +89,10 @@ def smoke_config(lr: float = 1e-3, steps: int = 16):
             # the SoundSpaces reward, not the cpu preset's denser one: pinned so that a change of
             # the preset's reward cannot silently change what this test measures
             "env": {"distance_reward_scale": 0.25, "wrong_stop_distance_scale": 0.0},
-            "model": {"hidden": 64},
+            # STOP starts as likely as a waypoint (the network's default is -1.5): with -1.5 the first
+            # successes, and the learning with them, came only at updates 80-100, on an AMD EPYC too
+            # late for the margins (gain 0.53, 1.25 m closer at update 100, seed 0)
+            "model": {"hidden": 64, "stop_bias": 0.0},
             "afso": {"batch": 64},
             "imitation": {"updates": 0},  # pure PPO: what this checks is that PPO learns
             "augment": {"generated": 0.0},  # the thesis' augmentation only, as the margins were measured
