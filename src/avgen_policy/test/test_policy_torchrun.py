@@ -133,8 +133,10 @@ def test_a_killed_rank_stops_the_other_with_a_clear_message(tmp_path: Path) -> N
     nodes = [_node(r, port, out, "--set", "ppo.updates=100000") for r in (0, 1)]
     try:
         deadline = time.monotonic() + 300
-        while not (out / "train.csv").exists() or len((out / "train.csv").read_text().splitlines()) < 2:
-            assert time.monotonic() < deadline, "the run never logged an update"
+        # an update logged and checkpointed (the row is written just before the checkpoint: killed in
+        # between, there would be no last.pt to keep)
+        while not (out / "last.pt").exists() or len((out / "train.csv").read_text().splitlines()) < 2:
+            assert time.monotonic() < deadline, "the run never checkpointed an update"
             assert all(n.poll() is None for n in nodes), [n.communicate()[1][-2000:] for n in nodes]
             time.sleep(0.2)
         worker = _child_of(nodes[1].pid)
