@@ -10,10 +10,10 @@ folder (default: avgen_policy/models/ of the source tree):
   <name>.json  the model card: config, seed, source run, wall time, decisions, metrics with 95 % CIs
   <name>.md    the same for humans, with the commands that reproduce every number
 
-  ros2 run avgen_policy ship_model --run runs/av_gen_cpu_s0 --name av_gen --checkpoint runs/av_gen_cpu_s0/snap/u275.pt \
+  ros2 run avgen_policy ship_model --run runs/av_gen_cpu_s0 --name av_gen --checkpoint runs/av_gen_cpu_s0/snapshots/u275.pt \
       --selected-by "best SR on 200 val_unheard episodes among copies every 25 updates"
 
-ships a checkpoint file taken during the run (the validation in train is on few episodes): the
+ships a copy kept by train.keep_every (train validates on few episodes): the
 card says how it was chosen, and its logs, curves and plateau test end at that update.
 
   ros2 run avgen_policy ship_model --reevaluate av_gen --episodes 1000 --nproc 2
