@@ -10,7 +10,8 @@ folder (default: avgen_policy/models/ of the source tree):
   <name>.json  the model card: config, seed, source run, wall time, decisions, metrics with 95 % CIs
   <name>.md    the same for humans, with the commands that reproduce every number
 
-  ros2 run avgen_policy ship_model --run runs/av_gen_cpu_s0 --name av_gen --checkpoint runs/av_gen_cpu_s0/snapshots/u275.pt \
+  ros2 run avgen_policy ship_model --run runs/av_gen_cpu_s0 --name av_gen \
+      --checkpoint runs/av_gen_cpu_s0/snapshots/u275.pt \
       --selected-by "best SR on 200 val_unheard episodes among copies every 25 updates"
 
 ships a copy kept by train.keep_every (train validates on few episodes): the
