@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import zlib
+from pathlib import Path
 
 import pytest
 
@@ -36,7 +37,10 @@ def _domain_id() -> int:
 def _isolate_ros() -> None:
     if "AVGEN_TEST_DOMAIN_FIXED" not in os.environ:
         os.environ["ROS_DOMAIN_ID"] = str(_domain_id())
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    # the workspace's own default (tools/env.sh), whatever the shell had: on this machine only
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(Path(__file__).resolve().parent / "tools/dds/localhost.xml")
+    os.environ.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
     os.environ.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "1")
 
 

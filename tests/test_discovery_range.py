@@ -48,34 +48,52 @@ print("received" if got else "nothing", flush=True)
 def _default_env(**extra: str) -> dict[str, str]:
     """This process's environment with the user's discovery settings removed, so that
     ``tools/run`` applies the workspace's defaults."""
-    env = {k: v for k, v in os.environ.items() if k not in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY")}
+    user = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOCALHOST_ONLY", "FASTRTPS_DEFAULT_PROFILES_FILE")
+    env = {k: v for k, v in os.environ.items() if k not in user}
     env.pop("AVGEN_ENV_SOURCED", None)
     env.update(extra)
     return env
 
 
 def test_the_workspace_environment_keeps_discovery_on_this_machine():
-    show = 'import os; print(os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"))'
-    default = subprocess.run([str(RUN), "python", "-c", show], env=_default_env(), capture_output=True, text=True)
-    assert default.stdout.strip() == "LOCALHOST", default.stdout + default.stderr
-    opened = _default_env(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
-    chosen = subprocess.run([str(RUN), "python", "-c", show], env=opened, capture_output=True, text=True)
-    assert chosen.stdout.strip() == "SUBNET"  # the user's own choice is kept
-    legacy = _default_env(ROS_LOCALHOST_ONLY="0")
-    old = subprocess.run([str(RUN), "python", "-c", show], env=legacy, capture_output=True, text=True)
-    assert old.stdout.strip() == "None"  # ROS_LOCALHOST_ONLY set either way is a choice too
+    """Fast DDS gets tools/dds/localhost.xml (UDP on 127.0.0.1; LOCALHOST's shared memory leaves
+    restarted nodes deaf, docs/dds.md); the user's own settings are kept."""
+    show = (
+        'import os; print(os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE"), '
+        'os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"))'
+    )
+
+    def shown(env: dict[str, str]) -> list[str]:
+        result = subprocess.run([str(RUN), "python", "-c", show], env=env, capture_output=True, text=True)
+        return result.stdout.split() or [result.stderr]
+
+    profile = str(ROOT / "tools" / "dds" / "localhost.xml")
+    assert shown(_default_env()) == ["SYSTEM_DEFAULT", profile]
+    assert Path(profile).is_file()
+    assert shown(_default_env(ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")) == ["SUBNET", "None"]  # the user's choice
+    assert shown(_default_env(ROS_LOCALHOST_ONLY="0")) == ["None", "None"]  # set either way is a choice too
+    mine = _default_env(FASTRTPS_DEFAULT_PROFILES_FILE="/etc/my_profile.xml")
+    assert shown(mine) == ["LOCALHOST", "/etc/my_profile.xml"]  # a profile of the user's own: the rmw's LOCALHOST
+    other = _default_env(RMW_IMPLEMENTATION="rmw_cyclonedds_cpp")
+    assert shown(other) == ["LOCALHOST", "None"]
 
 
 def test_doctor_warns_when_the_graph_is_open_to_the_subnet():
     from avgen_bringup import doctor
 
     saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    saved_profile = os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"]  # conftest's: the workspace profile
     try:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
         opened = doctor.check_discovery()
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         closed = doctor.check_discovery()
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+        by_profile = doctor.check_discovery()
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(Path(__file__).parent / "someone_elses.xml")
+        unknown = doctor.check_discovery()
     finally:
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = saved_profile
         if saved is None:
             os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
         else:
@@ -84,6 +102,8 @@ def test_doctor_warns_when_the_graph_is_open_to_the_subnet():
     assert "without DDS security" in opened.detail and "/avgen/action" in opened.detail
     assert "LOCALHOST" in opened.hint
     assert closed.ok and not closed.warn
+    assert by_profile.ok and not by_profile.warn and "127.0.0.1" in by_profile.detail
+    assert unknown.ok and unknown.warn  # another profile under SYSTEM_DEFAULT: nobody knows what it opens
 
 
 class Namespaces:

@@ -51,4 +51,5 @@ def test_this_process_uses_its_domain_id():
     worker = os.environ.get("PYTEST_XDIST_WORKER")
     if worker and "AVGEN_TEST_DOMAIN_FIXED" not in os.environ:
         assert os.environ["ROS_DOMAIN_ID"] == str(_conftest()._domain_id())
-    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"].endswith("tools/dds/localhost.xml")

@@ -41,9 +41,21 @@ export ROS_PYTHON_VERSION=3
 # no DDS security, so anyone on the subnet with the same ROS_DOMAIN_ID could publish /avgen/action
 # or call the reset service. Open it with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (README: "Who can
 # talk to the graph").
-# ROS_LOCALHOST_ONLY (the deprecated switch) set either way is the user's choice too.
+# ROS_LOCALHOST_ONLY (the deprecated switch) set either way is the user's choice too, and so is a
+# Fast DDS profile of your own. With Fast DDS the default is tools/dds/localhost.xml (UDP on
+# 127.0.0.1, no shared memory: why in that file), other middlewares get LOCALHOST.
 if [ -z "${ROS_AUTOMATIC_DISCOVERY_RANGE:-}" ] && [ -z "${ROS_LOCALHOST_ONLY:-}" ]; then
-  export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+  case "$RMW_IMPLEMENTATION" in
+    rmw_fastrtps_cpp | rmw_fastrtps_dynamic_cpp)
+      if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ] && [ -z "${FASTDDS_DEFAULT_PROFILES_FILE:-}" ]; then
+        export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
+        export FASTRTPS_DEFAULT_PROFILES_FILE="$_avgen_root/tools/dds/localhost.xml"
+      else
+        export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+      fi
+      ;;
+    *) export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ;;
+  esac
 fi
 # The workspace's own `ros2` command and its helper modules. Appended, never prepended: a real
 # ros2cli anywhere on PATH always wins.

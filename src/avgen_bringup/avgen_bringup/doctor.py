@@ -14,7 +14,10 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
+# tools/env.sh's default Fast DDS profile (discovery and data on 127.0.0.1 only)
+LOCALHOST_PROFILE = Path(os.environ.get("AVGEN_ROOT", Path(__file__).resolve().parents[3])) / "tools/dds/localhost.xml"
 WORKSPACE_PACKAGES = ("avgen_msgs", "avgen_sim", "avgen_perception", "avgen_planner", "avgen_policy", "avgen_bringup")
 
 
@@ -114,6 +117,10 @@ def check_discovery() -> Check:
         return Check("discovery", True, "ROS_AUTOMATIC_DISCOVERY_RANGE=OFF: no automatic discovery")
     if range_ == "LOCALHOST" or (not range_ and localhost_only == "1"):
         return Check("discovery", True, "limited to this machine (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)")
+    profile = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "")
+    if range_ == "SYSTEM_DEFAULT" and profile and Path(profile).resolve() == LOCALHOST_PROFILE.resolve():
+        where = "Fast DDS over UDP on 127.0.0.1: tools/dds/localhost.xml"
+        return Check("discovery", True, f"limited to this machine ({where})")
     setting = f"ROS_AUTOMATIC_DISCOVERY_RANGE={range_}" if range_ else "ROS_AUTOMATIC_DISCOVERY_RANGE unset"
     peers = os.environ.get("ROS_STATIC_PEERS", "")
     return Check(
@@ -121,8 +128,8 @@ def check_discovery() -> Check:
         True,
         f"open to the subnet without DDS security ({setting}{', ROS_STATIC_PEERS=' + peers if peers else ''}): "
         f"any host there on ROS_DOMAIN_ID {domain} can publish /avgen/action and call the reset service",
-        "unless that is meant (a robot and a laptop), 'source ./activate' or export "
-        "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (README: Who can talk to the graph)",
+        "unless that is meant (a robot and a laptop), 'source ./activate' in a shell without discovery "
+        "settings of its own, or export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (README: Who can talk to the graph)",
         warn=True,
     )
 

@@ -399,6 +399,18 @@ class DecisionSync:
         self.pending = (request_id, t, request)
         return self._waypoint()
 
+    def waiting_for(self) -> list[str]:
+        """What the pending request still waits for (empty: nothing pending, or it is ready): the
+        inputs of its stamp that have not arrived, and the episode status when its episode is
+        unknown. A node says so when the planner asks again, so a lost hop is named, not silent."""
+        if self.pending is None:
+            return []
+        t = self.pending[1]
+        missing = [name for name, stream in self.streams.items() if t not in stream]
+        if not self.gate.known(t):
+            missing.append("/avgen/episode")
+        return missing
+
     def answered(self, decision: Decision, answer: Any) -> None:
         """The node made ``decision`` and publishes ``answer``: cache it for repeats."""
         t = decision.stamp

@@ -30,6 +30,21 @@ def test_a_waypoint_decision_waits_for_the_request_and_every_input_of_its_stamp(
     assert d.inputs == {n: f"{n}@3" for n in WAYPOINT_INPUTS}
 
 
+def test_a_waiting_request_names_what_it_still_waits_for():
+    """policy_node says this when the planner asks again: a hop that never delivers is named."""
+    sync = DecisionSync(waypoints=True)
+    assert sync.waiting_for() == []  # nothing pending
+    sync.episode("a", 0.0, 0)
+    _feed(sync, 2.0, ("odom", "occupancy", "acoustic"))
+    assert sync.request(4, 2.0, "req") == []
+    assert sync.waiting_for() == ["audio", "/avgen/episode"]  # no audio, and the status of t=2 is not in
+    sync.episode("a", 2.0, 2)
+    assert sync.waiting_for() == ["audio"]
+    (d,) = sync.add("audio", 2.0, "audio@2")
+    sync.answered(d, "waypoint")
+    assert sync.waiting_for() == []
+
+
 def test_a_retried_request_gets_the_same_answer_and_no_second_decision():
     sync = DecisionSync(waypoints=True)
     _feed(sync, 1.0)

@@ -156,7 +156,13 @@ class PolicyNode(LifecycleNode):
         self._add("acoustic", msg.header.stamp, (values, msg.info.resolution))
 
     def on_request(self, msg: DecisionRequest) -> None:
-        self.dispatch(self.sync.request(msg.request_id, convert.seconds(msg.header.stamp), msg))
+        t = convert.seconds(msg.header.stamp)
+        retry = self.sync.pending is not None and self.sync.pending[:2] == (msg.request_id, t)
+        self.dispatch(self.sync.request(msg.request_id, t, msg))
+        missing = self.sync.waiting_for() if retry else []
+        if missing:
+            waiting = ", ".join(missing)
+            self.warn(f"decision request {msg.request_id} at t={t:.3f} asked again: still waiting for {waiting}")
 
     # -- deciding ---------------------------------------------------------------------------------
     def dispatch(self, ready: list[Decision | Repeat]) -> None:
