@@ -15,7 +15,8 @@ restored: the episodes in progress, the GRU states and DAgger's replay of earlie
 resumed run follows the same schedule as an uninterrupted one but not its exact trajectories.
 A resume needs the run's own config, except that it may raise the budget (:data:`BUDGET_KEYS`):
 a finished run goes on for longer, its schedules spanning the new ``ppo.updates`` from there on.
-``train.keep_every`` keeps copies of ``last.pt`` in ``snapshots/`` to choose the shipped model among.
+``train.keep_every`` keeps copies of ``last.pt`` in ``snapshots/`` to choose the shipped model among;
+a resume may change it (:data:`FREE_KEYS`).
 
 ``--nproc N`` runs N processes of decentralised data-parallel PPO (DD-PPO): each process steps
 its own environments, gradients are averaged by DistributedDataParallel over
@@ -687,12 +688,18 @@ def config_changes(before: AgentConfig, after: AgentConfig) -> list[tuple[str, o
 # time budget) goes on for longer; the lr and clip schedules then span the new ppo.updates from
 # the resumed update on, and the imitation goes on only if the run is still imitating.
 BUDGET_KEYS = ("ppo.updates", "imitation.updates", "train.max_minutes")
+# What a resume may change either way: how often copies are kept, which does not touch the recipe
+# (a run started before train.keep_every existed can keep snapshots from its resumed update on).
+FREE_KEYS = ("train.keep_every",)
 
 
 def budget_changes(saved: AgentConfig, config: AgentConfig, update: int) -> list[tuple[str, object, object]]:
     """The budget keys a resume at ``update`` raises (a CheckpointError for one it may not change)."""
     grown = []
     for key, was, now in config_changes(saved, config):
+        if key in FREE_KEYS:
+            grown.append((key, was, now))
+            continue
         if key not in BUDGET_KEYS:
             continue
         if now < was and not (key == "train.max_minutes" and now == 0):
@@ -716,7 +723,11 @@ def check_same_config(path: Path, saved: AgentConfig, config: AgentConfig, updat
             f"{path}: the run was started with another config ({key} was {was!r}, now {now!r}"
             + (f", and {len(changed) - 1} more" if len(changed) > 1 else "")
             + "); resume it with the same --config, --preset, --nproc and --set overrides"
-            + (" (only " + ", ".join(BUDGET_KEYS) + " may grow)" if update is not None else "")
+            + (
+                " (only " + ", ".join(BUDGET_KEYS) + " may grow, and " + ", ".join(FREE_KEYS) + " change)"
+                if update is not None
+                else ""
+            )
         )
     return grown
 
@@ -731,7 +742,8 @@ def check_run_folder(config: AgentConfig, out_dir: str | Path, resume: bool, ann
         data, saved = checkpoint.load(last, expect_agent=config.agent)
         for key, was, now in check_same_config(last, saved, config, int(data.get("update", 0))):
             if announce:
-                print(f"train: resuming {out_dir} with a larger budget: {key} {was} -> {now}", flush=True)
+                what = "keeping copies differently" if key in FREE_KEYS else "a larger budget"
+                print(f"train: resuming {out_dir} with {what}: {key} {was} -> {now}", flush=True)
     elif last.exists():
         raise checkpoint.CheckpointError(
             f"{out_dir} already holds a run (last.pt); use --resume to continue it or choose another --out"

@@ -143,6 +143,11 @@ def test_a_resume_may_raise_the_budget_of_a_finished_run_and_nothing_else(tmp_pa
         check_run_folder(
             _with(ppo={"updates": 5, "lr": 1e-3}, imitation={"updates": 5}, train={"max_minutes": 90.0}), run, True
         )
+    # how often copies are kept is not the recipe: a run started without snapshots keeps them from here
+    kept = _with(ppo={"updates": 6}, imitation={"updates": 6}, train={"max_minutes": 90.0, "keep_every": 3})
+    check_run_folder(kept, run, resume=True)
+    Trainer(kept, run, resume=True, progress=False).run()
+    assert sorted(p.name for p in (run / "snapshots").iterdir()) == ["u6.pt"]
     ppo_run = tmp_path / "ppo"
     Trainer(_with(ppo={"updates": 3}, imitation={"updates": 1}), ppo_run, progress=False).run()
     with pytest.raises(checkpoint.CheckpointError, match="stopped imitating at update 1"):
