@@ -187,3 +187,20 @@ def test_a_default_participant_is_not_reached_from_another_network_namespace():
         window = max(8.0, time.monotonic() - start)
         default = ns.exchange(_default_env(ROS_DOMAIN_ID=domain), window)
         assert default == "nothing", f"a participant with the default settings was reached: {default}"
+
+
+def test_doctor_warns_when_the_kernel_caps_the_profiles_udp_buffers(tmp_path: Path):
+    """With the workspace profile everything goes over UDP; 208 KB buffers slow the loop down."""
+    from avgen_bringup import doctor
+
+    (tmp_path / "rmem_max").write_text("212992\n")
+    (tmp_path / "wmem_max").write_text("4194304\n")
+    capped = doctor.check_udp_buffers(tmp_path)
+    assert capped.ok and capped.warn
+    assert "net.core.rmem_max=212992" in capped.detail and "wmem_max" not in capped.detail
+    assert "sysctl -w net.core.rmem_max=4194304" in capped.hint
+    (tmp_path / "rmem_max").write_text("8388608\n")
+    assert not doctor.check_udp_buffers(tmp_path).warn
+    (tmp_path / "rmem_max").write_text("garbage")
+    unreadable = doctor.check_udp_buffers(tmp_path)
+    assert unreadable.ok and unreadable.warn and "cannot read" in unreadable.detail

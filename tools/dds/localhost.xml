@@ -16,6 +16,8 @@
       <transport_id>avgen_localhost_udp</transport_id>
       <type>UDPv4</type>
       <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+      <sendBufferSize>4194304</sendBufferSize>
+      <receiveBufferSize>4194304</receiveBufferSize>
       <!-- participants on this machine found through unicast initial peers (no multicast) -->
       <maxInitialPeersRange>32</maxInitialPeersRange>
     </transport_descriptor>

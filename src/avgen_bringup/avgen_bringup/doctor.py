@@ -134,12 +134,42 @@ def check_discovery() -> Check:
     )
 
 
+UDP_BUFFER = 4 * 1024 * 1024  # bytes: what tools/dds/localhost.xml asks for each socket
+
+
+def check_udp_buffers(proc: Path = Path("/proc/sys/net/core")) -> Check:
+    """The workspace profile sends everything over UDP: a step's audio (128 KB) and maps (200 KB)
+    arrive in bursts, and with the kernel's usual 208 KB socket buffers the closed loop ran at 28
+    instead of 45 steps/s (docs/dds.md).
+    The kernel caps what a socket asks for at ``rmem_max`` / ``wmem_max``."""
+    profile = os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE", "")
+    if not profile or Path(profile).resolve() != LOCALHOST_PROFILE.resolve():
+        return Check("udp buffers", True, "not this workspace's Fast DDS profile: not checked")
+    try:
+        limits = {name: int((proc / name).read_text()) for name in ("rmem_max", "wmem_max")}
+    except (OSError, ValueError) as exc:
+        return Check("udp buffers", True, f"cannot read the kernel's limits ({exc})", warn=True)
+    low = {name: value for name, value in limits.items() if value < UDP_BUFFER}
+    if low:
+        return Check(
+            "udp buffers",
+            True,
+            "socket buffers capped below the profile's 4 MB ("
+            + ", ".join(f"net.core.{n}={v}" for n, v in low.items())
+            + "): large messages may be lost in bursts and the loop slows down",
+            f"sudo sysctl -w net.core.rmem_max={UDP_BUFFER} net.core.wmem_max={UDP_BUFFER} (docs/dds.md)",
+            warn=True,
+        )
+    return Check("udp buffers", True, f"the kernel allows the profile's 4 MB socket buffers ({limits['rmem_max']})")
+
+
 CHECKS: tuple[Callable[[], Check], ...] = (
     check_python,
     check_rclpy,
     check_workspace,
     check_interfaces,
     check_discovery,
+    check_udp_buffers,
     check_dds,
 )
 
