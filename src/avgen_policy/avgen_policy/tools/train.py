@@ -71,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         "--resume",
         action="store_true",
         help="continue the run in --out from its last.pt, with the same config; --set may raise its budget "
-        "(ppo.updates, imitation.updates, train.max_minutes) to let a finished run go on",
+        "(ppo.updates, imitation.updates, train.max_minutes) to let a finished run go on, and change "
+        "train.keep_every (how often copies are kept)",
     )
     p.add_argument(
         "--nproc",
