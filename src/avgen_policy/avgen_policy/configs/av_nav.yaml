@@ -12,12 +12,13 @@ presets:
     ppo: {num_envs: 10, num_steps: 150, updates: 40000}
     train: {val_every: 200, val_episodes: 500, checkpoint_every: 100}
   cpu:
-    # both cores (DD-PPO, 2 processes) for at most 45 minutes, the waypoint agents' DAgger warm start on
-    # the shortest-path actions (2 replayed rollouts: here the update, not the simulation, costs); reasons:
-    # docs/presets.md
+    # one core, the waypoint agents' recipe: DAgger on the shortest-path actions for every update with
+    # beta held at 0.5 (2 replayed rollouts: here the update, not the simulation, costs), generated
+    # training sounds, snapshots to ship from; reasons: docs/presets.md
     env: {num_scenes: 59, map_crop: 200, map_pool: 1, max_geodesic: 0.0, wrong_stop_distance_scale: 0.25}
     model: {hidden: 128, map_size: 200}
     ppo: {num_envs: 8, num_steps: 64, updates: 300, minibatches: 4, lr: 7.0e-4, clip: 0.2, entropy_coef: 0.02,
           lr_floor: 0.2}
-    imitation: {updates: 200, beta_start: 1.0, beta_end: 0.0, beta_updates: 100, replay: 2}
-    train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, max_minutes: 45, nproc: 2}
+    imitation: {updates: 300, beta_start: 1.0, beta_end: 0.5, beta_updates: 100, replay: 2}
+    augment: {generated: 0.5}
+    train: {val_every: 50, val_episodes: 50, checkpoint_every: 25, keep_every: 25, max_minutes: 60, nproc: 1}
