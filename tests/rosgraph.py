@@ -199,12 +199,20 @@ Command = list[str] | tuple[list[str], Callable[[str], bool]]
 
 
 def _run(args: list[str], deadline: float) -> subprocess.CompletedProcess:
-    proc = subprocess.Popen([str(ROS2), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """One command, ended at ``deadline``: by SIGABRT first, so that faulthandler prints where it
+    hung into the stderr the failure shows (a kill alone left an empty one), then by SIGKILL."""
+    env = {**os.environ, "PYTHONFAULTHANDLER": "1"}
+    proc = subprocess.Popen([str(ROS2), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         out, err = proc.communicate(timeout=max(1.0, deadline - time.monotonic()))
     except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
+        proc.send_signal(signal.SIGABRT)
+        try:
+            out, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, err = proc.communicate()
+        err = f"{err}\n(still running at the deadline: stopped with SIGABRT)"
     return subprocess.CompletedProcess([str(ROS2), *args], proc.returncode, out, err)
 
 
