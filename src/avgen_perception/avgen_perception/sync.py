@@ -399,6 +399,10 @@ class DecisionSync:
         self.pending = (request_id, t, request)
         return self._waypoint()
 
+    def is_pending(self, request_id: int, t: float) -> bool:
+        """Whether this request is the one waiting (so a copy of it is the planner asking again)."""
+        return self.pending is not None and self.pending[:2] == (request_id, t)
+
     def waiting_for(self) -> list[str]:
         """What the pending request still waits for (empty: nothing pending, or it is ready): the
         inputs of its stamp that have not arrived, and the episode status when its episode is

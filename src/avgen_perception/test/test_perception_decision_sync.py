@@ -37,6 +37,7 @@ def test_a_waiting_request_names_what_it_still_waits_for():
     sync.episode("a", 0.0, 0)
     _feed(sync, 2.0, ("odom", "occupancy", "acoustic"))
     assert sync.request(4, 2.0, "req") == []
+    assert sync.is_pending(4, 2.0) and not sync.is_pending(4, 3.0) and not sync.is_pending(5, 2.0)
     assert sync.waiting_for() == ["audio", "/avgen/episode"]  # no audio, and the status of t=2 is not in
     sync.episode("a", 2.0, 2)
     assert sync.waiting_for() == ["audio"]

@@ -157,7 +157,7 @@ class PolicyNode(LifecycleNode):
 
     def on_request(self, msg: DecisionRequest) -> None:
         t = convert.seconds(msg.header.stamp)
-        retry = self.sync.pending is not None and self.sync.pending[:2] == (msg.request_id, t)
+        retry = self.sync.is_pending(msg.request_id, t)
         self.dispatch(self.sync.request(msg.request_id, t, msg))
         missing = self.sync.waiting_for() if retry else []
         if missing:
