@@ -6,7 +6,7 @@
 
   Why not ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: with it, rmw_fastrtps always adds its
   shared-memory transport, and a node restarted after a SIGKILL reuses its predecessor's
-  participant id and shared-memory port; in about 1 restart in 11 (docs/dds.md) it then never
+  participant id and shared-memory port; in 12 of 162 restarts (docs/dds.md) it then never
   receives large best-effort messages again (sensor_msgs/Image, BinauralAudio), while small ones
   still arrive. It also binds its sockets to 0.0.0.0; this profile binds them to 127.0.0.1.
 -->
