@@ -23,6 +23,7 @@ from avgen_sim.audio import AudioRenderer
 from avgen_sim.episodes import scene_ids
 from avgen_sim.errors import SceneError
 from avgen_sim.geometry import ray_box_intervals, segments_blocked
+from avgen_sim.sounds import harmonic_partials, random_source
 from avgen_sim.world import SceneLibrary
 
 MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps"
@@ -193,6 +194,28 @@ def test_brirs_and_steady_audio_agree_within_1e6_of_their_peak(library):
         assert np.abs(got.astype(np.float64) - want).max() <= 1e-6 * float(np.abs(want).max())
 
 
+def test_generated_training_sounds_agree_within_1e6_of_their_peak():
+    """The harmonic tones of augment.generated (a phasor rotation in the kernel, one sine per
+    partial and sample in the reference): the same clips up to float32 rounding."""
+    tones = 0
+    for seed in range(120):
+        got, want = both(lambda s=seed: random_source(np.random.default_rng(s)))
+        assert got.dtype == want.dtype == np.float32 and got.shape == want.shape
+        assert np.abs(got.astype(np.float64) - want).max() <= 1e-6 * float(np.abs(want).max()), seed
+    # the partial sums themselves, many partials at a low pitch and a pitch glide across nyq
+    rng = np.random.default_rng(5)
+    t = np.arange(16000) / 16000
+    for f0 in (70.0, 440.0, 1700.0):
+        f = f0 * np.exp(rng.uniform(-0.7, 0.7) * t)
+        phase = 2 * np.pi * np.cumsum(f) / 16000
+        partials = int(7200 // f0)
+        amps, offsets = rng.uniform(0.2, 1.0, partials) / np.arange(1, partials + 1), rng.uniform(0, 6.3, partials)
+        got, want = both(harmonic_partials, phase, f, 7200.0, amps, offsets)
+        assert np.abs(got - want).max() <= 1e-9 * np.abs(want).max()
+        tones += 1
+    assert tones == 3
+
+
 def test_lattices_masks_and_plans_agree_exactly(library):
     """Lattice edges (with dilation and bumps), reachability (the navigability mask), wavefront
     distances, fewest-turn tables, plans and kept-plan checks, on maps built from depth."""
@@ -274,3 +297,18 @@ def test_portal_paths_agree_exactly(library):
         assert np.array_equal(got[0], want[0]) and got[1:] == want[1:], f"{sid} {listener}"
         count += 1
     assert count >= 1000
+
+
+def test_the_kernels_tool_warms_every_module_that_has_kernels():
+    """`make setup` compiles what `ros2 run avgen_bringup kernels` imports: a module with kernels
+    missing from its list would compile in the first node callback or training step instead."""
+    from avgen_bringup.kernels import MODULES
+
+    src = Path(__file__).resolve().parents[1] / "src"
+    registering = {
+        ".".join(path.relative_to(path.parents[1]).with_suffix("").parts)
+        for path in src.glob("*/avgen_*/*.py")
+        if "register_warm_up(__name__" in path.read_text()
+    }
+    assert registering, "no module registers kernels: the scan is broken"
+    assert registering <= set(MODULES), sorted(registering - set(MODULES))

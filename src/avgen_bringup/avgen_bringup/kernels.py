@@ -22,6 +22,7 @@ MODULES = (
     "avgen_sim.geometry",
     "avgen_sim.depth",
     "avgen_sim.hrtf",
+    "avgen_sim.sounds",
     "avgen_sim.acoustics",
     "avgen_perception.occupancy",
     "avgen_planner.planner",

@@ -88,6 +88,17 @@ def waypoint_position(index: int, pose: tuple[float, float, float], grid_size: f
     return np.array([x + grid_size * (c * fwd - s * left), y + grid_size * (s * fwd + c * left)])
 
 
+_OFFSETS = np.array([waypoint_offset(i) for i in range(NUM_WAYPOINTS)], dtype=np.float64)  # (81, 2)
+
+
+def waypoint_positions(indices: np.ndarray, pose: tuple[float, float, float], grid_size: float = 1.0) -> np.ndarray:
+    """:func:`waypoint_position` of many waypoints chosen at one pose: (n, 2), the same values."""
+    fwd, left = _OFFSETS[np.asarray(indices, dtype=np.int64)].T
+    x, y, yaw = _pose(pose)
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.column_stack([x + grid_size * (c * fwd - s * left), y + grid_size * (s * fwd + c * left)])
+
+
 # -- configuration and results -----------------------------------------------------------------
 @dataclass(frozen=True)
 class PlannerConfig:

@@ -29,6 +29,7 @@ from avgen_planner.planner import (
     waypoint_index,
     waypoint_offset,
     waypoint_position,
+    waypoint_positions,
 )
 from avgen_sim.env import BatchedNavEnv
 from avgen_sim.episodes import load_split
@@ -220,6 +221,16 @@ def test_waypoint_position_follows_the_decision_pose():
     assert np.allclose(waypoint_position(36, (1.0, 2.0, QUARTER)), (-3.0, 2.0))  # left of +y is -x
     assert np.allclose(waypoint_position(0, (0.0, 0.0, 0.0), grid_size=0.5), (2.0, 2.0))
     assert np.allclose(waypoint_position(STOP_INDEX, (0.3, -0.7, 1.1)), (0.3, -0.7))
+
+    # the batch form (the waypoint oracle's) gives the same values to the last bit
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        pose = (rng.uniform(-9, 9), rng.uniform(-9, 9), rng.uniform(-4, 4))
+        idx = rng.permutation(NUM_WAYPOINTS)[: int(rng.integers(1, NUM_WAYPOINTS))]
+        want = np.array([waypoint_position(int(i), pose, 0.5) for i in idx])
+        assert np.array_equal(waypoint_positions(idx, pose, 0.5), want)
+    with pytest.raises(ValueError, match="pose must be three finite numbers"):
+        waypoint_positions([1, 2], (0.0, np.nan, 0.0))
 
 
 def test_pose_snapping_is_relative_to_the_anchor():

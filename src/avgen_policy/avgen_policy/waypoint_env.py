@@ -30,7 +30,7 @@ from avgen_planner.planner import (
     WaypointPlanner,
     lattice_mask,
     waypoint_offset,
-    waypoint_position,
+    waypoint_positions,
 )
 from avgen_policy.augment import SoundAugmenter
 from avgen_sim.audio import AudioRenderer, fft_module, render, render_steady
@@ -242,12 +242,11 @@ class WaypointEnv:
                 out[e, STOP_INDEX] = True
                 continue
             cost = np.full(NUM_WAYPOINTS, np.iinfo(np.int32).max, dtype=np.int64)
-            x, y, yaw = pose[e]
-            for i in index[allowed].tolist():
-                wx, wy = waypoint_position(i, (x, y, yaw), g.grid_size)
-                node = g.node_at(wx, wy)
-                if node >= 0 and hops[node] >= 0:
-                    cost[i] = hops[node]
+            candidates = index[allowed]
+            nodes = g.nodes_at(waypoint_positions(candidates, tuple(pose[e]), g.grid_size))
+            on_graph = nodes >= 0
+            reached = hops[nodes[on_graph]] >= 0
+            cost[candidates[on_graph][reached]] = hops[nodes[on_graph][reached]]
             best = cost.min()
             out[e] = (cost == best) & allowed if best < np.iinfo(np.int32).max else allowed
         return out

@@ -106,6 +106,7 @@ class NavGraph:
         self.dropped_nodes = int(len(lattice) - len(members))
         self.dropped_positions = lattice[labels != main].astype(np.float64) * g
         self._index = {tuple(p): n for n, p in enumerate(self.lattice.tolist())}
+        self._dense: tuple[np.ndarray, np.ndarray] | None = None  # for nodes_at, built on first use
         self._adj = csr_matrix(
             (
                 np.ones(int((self.neighbors >= 0).sum())),
@@ -155,6 +156,26 @@ class NavGraph:
         if n >= 0 and np.hypot(*(self.positions[n] - (x, y))) <= tol + 1e-9:
             return n
         return -1
+
+    def nodes_at(self, xy: np.ndarray) -> np.ndarray:
+        """:meth:`node_at` of many points (n, 2) at once, with the default tolerance: (n,) int64."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        g = self.grid_size
+        if self._dense is None:  # lattice key -> node, over the lattice's bounding box
+            lo = self.lattice.min(axis=0)
+            dense = np.full(tuple(self.lattice.max(axis=0) - lo + 1), -1, dtype=np.int64)
+            dense[tuple((self.lattice - lo).T)] = np.arange(len(self.lattice))
+            self._dense = (lo, dense)
+        lo, dense = self._dense
+        keys = np.rint(xy / g).astype(np.int64) - lo  # round half to even, as round()
+        inside = ((keys >= 0) & (keys < dense.shape)).all(axis=1)
+        nodes = np.full(len(xy), -1, dtype=np.int64)
+        nodes[inside] = dense[keys[inside, 0], keys[inside, 1]]
+        found = nodes >= 0
+        p = self.positions[nodes[found]]
+        near = np.hypot(p[:, 0] - xy[found, 0], p[:, 1] - xy[found, 1]) <= 0.5 * g + 1e-9
+        nodes[np.flatnonzero(found)[~near]] = -1
+        return nodes
 
     def nearest_node(self, x: float, y: float) -> int:
         d = np.hypot(self.positions[:, 0] - x, self.positions[:, 1] - y)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from avgen_sim import kernels
 from avgen_sim.errors import SoundError
 from avgen_sim.lazy import scipy_signal
 
@@ -492,11 +493,12 @@ def random_source(rng: np.random.Generator, sample_rate: int = SAMPLE_RATE) -> n
             f = f0 * glide * vib
             phase = 2 * np.pi * np.cumsum(f) / sample_rate
             rolloff = rng.uniform(0.3, 2.0)
-            out = np.zeros(n)
-            for k in range(1, int(nyq // f0) + 1):
-                amp = rng.uniform(0.2, 1.0) / k**rolloff
-                out += amp * (k * f < nyq) * np.sin(k * phase + rng.uniform(0, 6.3))
-            return out
+            partials = int(nyq // f0)
+            amps, offsets = np.empty(partials), np.empty(partials)
+            for k in range(1, partials + 1):  # the generator's order: amplitude, then phase offset
+                amps[k - 1] = rng.uniform(0.2, 1.0) / k**rolloff
+                offsets[k - 1] = rng.uniform(0, 6.3)
+            return harmonic_partials(phase, f, nyq, amps, offsets)
         if kind == 2:  # impulses: clicks or knocks at a random rate, each a short decaying noise
             out = np.zeros(n)
             count = int(rng.integers(2, 40))
@@ -542,6 +544,47 @@ def random_source(rng: np.random.Generator, sample_rate: int = SAMPLE_RATE) -> n
         return normalise(_loop_fade(x, sample_rate))
     except SoundError:  # a burst envelope that missed every impulse: broadband noise instead
         return normalise(rng.standard_normal(n))
+
+
+def harmonic_partials(
+    phase: np.ndarray, f: np.ndarray, nyq: float, amps: np.ndarray, offsets: np.ndarray
+) -> np.ndarray:
+    """sum_k amps[k-1] * sin(k * phase + offsets[k-1]) over the partials k below ``nyq`` at each
+    sample's frequency ``f``: a generated tone. The reference draws one sine per partial and
+    sample (about 30 x 16,000 on average); the kernel rotates the partials' phasors instead."""
+    if kernels.compiled():
+        out = np.zeros(len(phase))
+        _harmonic_kernel(phase, f, float(nyq), amps, np.cos(offsets), np.sin(offsets), out)
+        return out
+    out = np.zeros(len(phase))
+    for k in range(1, len(amps) + 1):
+        out += amps[k - 1] * (k * f < nyq) * np.sin(k * phase + offsets[k - 1])
+    return out
+
+
+@kernels.jit
+def _harmonic_kernel(phase, f, nyq, amps, cos_off, sin_off, out):
+    """:func:`harmonic_partials` per sample: sin and cos of k * phase by rotation (k multiplications
+    of e^(i phase)), expanded with the offset's sine and cosine. Agrees with the reference to about
+    k ulps of the partial's amplitude."""
+    for i in range(phase.shape[0]):
+        c1, s1 = np.cos(phase[i]), np.sin(phase[i])
+        ck, sk = c1, s1
+        acc = 0.0
+        for k in range(1, amps.shape[0] + 1):
+            if k * f[i] >= nyq:
+                break  # f > 0: every higher partial is above nyq too
+            acc += amps[k - 1] * (sk * cos_off[k - 1] + ck * sin_off[k - 1])
+            ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
+        out[i] = acc
+
+
+def _warm_up_kernels() -> None:
+    t = np.linspace(0.0, 1.0, 8)
+    harmonic_partials(t, np.full(8, 100.0), 400.0, np.ones(3), np.zeros(3))
+
+
+kernels.register_warm_up(__name__, _warm_up_kernels)
 
 
 class SoundBank:

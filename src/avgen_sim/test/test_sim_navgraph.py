@@ -160,3 +160,18 @@ def test_no_free_space_is_a_clear_error():
     solid = Scene("solid", (0, 0, 3, 3), 2.5, np.array([[0, 0, 3, 3, 0, 2.5]]), np.array([WALL]), ["wall"])
     with pytest.raises(SceneError, match="no free space"):
         NavGraph(solid)
+
+
+def test_nodes_at_is_node_at_for_many_points(graph_and_scene):
+    """The batch lookup of the waypoint oracle: the same node (or -1) as node_at, on lattice
+    points, half a cell off them (the tolerance's edge), and anywhere in and beyond the bounds."""
+    graph, _scene = graph_and_scene
+    rng = np.random.default_rng(1)
+    lo, hi = graph.positions.min(axis=0) - 2.0, graph.positions.max(axis=0) + 2.0
+    xy = rng.uniform(lo, hi, size=(3000, 2))
+    nodes = graph.positions[rng.integers(graph.num_nodes, size=1500)]
+    xy[:1500] = nodes + rng.choice([-0.5, -0.25, 0.0, 0.25, 0.5], size=(1500, 2)) * graph.grid_size
+    want = np.array([graph.node_at(x, y) for x, y in xy])
+    assert np.array_equal(graph.nodes_at(xy), want)
+    assert (want >= 0).sum() > 1000 and (want < 0).sum() > 300  # both outcomes are exercised
+    assert graph.nodes_at(np.zeros((0, 2))).shape == (0,)
