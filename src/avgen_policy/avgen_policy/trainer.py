@@ -34,6 +34,7 @@ import csv
 import ctypes
 import datetime
 import io
+import logging
 import os
 import random
 import signal
@@ -575,6 +576,7 @@ def _worker(
     resume: bool,
     max_updates: int | None,
     parent: int,
+    errors=None,
 ) -> None:
     die_with_parent(parent)
     os.environ["LOCAL_RANK"] = str(rank)  # --nproc: one machine, so the rank is the local rank (GPU index)
@@ -582,6 +584,11 @@ def _worker(
     try:
         Trainer(config, out_dir, seed, resume, rank, world, max_updates=max_updates).run()
         dist.barrier()  # rank 0 writes the last checkpoint: the group outlives every process's last collective
+    except AvgenError as exc:  # bad input or a full disk: one line from the parent, as with one process
+        if errors is None:
+            raise
+        errors.put(str(exc))
+        sys.exit(1)  # spawn then ends the other processes, blocked in a collective
     finally:
         dist.destroy_process_group()
 
@@ -828,6 +835,18 @@ def _spawn(
     import torch.multiprocessing as mp
 
     os.environ.setdefault("OMP_NUM_THREADS", str(config.train.threads))
+    errors = mp.get_context("spawn").SimpleQueue()
+    # spawn logs a warning as it ends the other processes after one failed: expected here
+    logging.getLogger("torch.multiprocessing.spawn").setLevel(logging.ERROR)
+    try:
+        _start(mp, errors, config, out_dir, seed, resume, nproc, max_updates)
+    except mp.ProcessExitedException:
+        if errors.empty():
+            raise
+        raise AvgenError(errors.get()) from None
+
+
+def _start(mp, errors, config, out_dir, seed, resume, nproc, max_updates) -> None:
     mp.spawn(
         _worker,
         args=(
@@ -839,6 +858,7 @@ def _spawn(
             resume,
             max_updates,
             os.getpid(),
+            errors,
         ),
         nprocs=nproc,
         join=True,

@@ -26,6 +26,7 @@ import io
 import math
 import os
 import random
+import resource
 import shutil
 import signal
 import subprocess
@@ -406,3 +407,34 @@ def test_a_full_disk_stops_the_training_tool_with_one_line(tmp_path: Path) -> No
     r = subprocess.run([*ROS2_RUN, *_args(run, 6, 1, True)], capture_output=True, text=True, timeout=WAIT_S)
     assert r.returncode == 0, r.stderr[-3000:]
     assert [row["update"] for row in _rows(run / "train.csv")] == [str(u) for u in range(1, 7)]
+
+
+def _file_size_limit(limit: int):
+    """preexec_fn: files larger than ``limit`` bytes cannot be written (EFBIG, the signal ignored),
+    for this process and the DD-PPO processes it spawns: a full disk that reaches every rank."""
+
+    def apply() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return apply
+
+
+@pytest.mark.faults
+def test_a_write_error_in_a_ddppo_process_is_one_line_and_ends_every_process(tmp_path: Path) -> None:
+    """With --nproc 2 the checkpoint is written in a spawned process: its write error reaches the
+    user as the one line of a one-process run, not as torch.multiprocessing's traceback, and no
+    process is left training or waiting in a collective."""
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        [*ROS2_RUN, *_args(run, 6, 2, False)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_file_size_limit(1_000_000),  # train.csv fits; a checkpoint (about 2 MB) does not
+    )
+    _, stderr = proc.communicate(timeout=WAIT_S)
+    assert proc.returncode == 1 and "Traceback" not in stderr, stderr[-3000:]
+    assert stderr.strip().splitlines()[-1] == f"train: error: cannot write checkpoint {run / 'last.pt'}: File too large"
+    assert not list(run.glob("*.tmp")) and not (run / "last.pt").exists()
+    assert _alive(_descendants(proc.pid)) == []
