@@ -108,3 +108,46 @@ def goal_problem(timeout: float) -> str | None:
     if not (math.isfinite(timeout) and timeout >= 0):
         return f"timeout must be a finite number of seconds, at least 0 (0: the navigator's default), got {timeout}"
     return None
+
+
+MAX_WRITERS = 64  # writer GIDs remembered: a restart every episode for a long run, under 2 KB
+
+
+class RestartWatch:
+    """Whether a node was restarted, from two signs of a new process (either suffices):
+
+    - its heartbeats' sequence, which counts from 0 in each process, falls back beyond a late
+      delivery (``slack`` beats);
+    - a heartbeat writer (DDS endpoint GID, from the ROS graph) appears under its name that was
+      not there before. The sequence alone misses a restart that follows a short-lived process:
+      of a process killed a few seconds after its own restart, the navigator may have heard only
+      its first few beats, and the next process's first heard beat is not below them.
+    """
+
+    def __init__(self, slack: int = 4) -> None:
+        self.slack = slack
+        self._sequence: int | None = None
+        self._writers: OrderedDict[bytes, None] = OrderedDict()
+
+    def beat(self, sequence: int) -> bool:
+        """A heartbeat of the node: True when it comes from a new process."""
+        seq, last = int(sequence), self._sequence
+        restarted = last is not None and seq < last - self.slack
+        self._sequence = seq if last is None or restarted else max(last, seq)
+        return restarted
+
+    def writers(self, gids) -> bool:
+        """The node's heartbeat writers in the graph now: True when one is new. Until a first
+        writer is known, writers are only learned: the node's first writer is its start, or an
+        endpoint discovered after its services, not a restart."""
+        now = [bytes(g) for g in gids]
+        known = self._writers
+        if not known:
+            self._writers = OrderedDict.fromkeys(now)
+            return False
+        new = [g for g in now if g not in known]
+        for g in new:
+            known[g] = None
+            if len(known) > MAX_WRITERS:
+                known.popitem(last=False)
+        return bool(new)

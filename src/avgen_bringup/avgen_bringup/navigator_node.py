@@ -31,7 +31,7 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 
-from avgen_bringup.navigation import EpisodeTracker, Outcome, goal_problem
+from avgen_bringup.navigation import EpisodeTracker, Outcome, RestartWatch, goal_problem
 from avgen_msgs.action import FindSound
 from avgen_msgs.msg import EpisodeStatus, Heartbeat, Waypoint
 from avgen_msgs.srv import ResetEpisode
@@ -43,6 +43,7 @@ SERVICE_TIMEOUT = 30.0  # s to wait for sim_node's answer to a reset or a stop
 SIM_NODE = "/sim_node"
 SIM_LOST = "sim_node restarted mid-episode: the episode was lost"
 SEQUENCE_SLACK = 4  # heartbeats a late delivery may be behind the newest (1 s at 0.25 s)
+GRAPH_PERIOD = 0.5  # s between two looks at sim_node's heartbeat writers in the graph
 
 
 class NavigatorNode(LifecycleNode):
@@ -61,7 +62,8 @@ class NavigatorNode(LifecycleNode):
         self._waits: list[tuple[Callable[[], bool], float, Future]] = []
         self._stopping = ""
         self._lost = ""  # why the running goal's episode is gone ("" while it is not)
-        self._sim_sequence: int | None = None  # the newest sequence number of sim_node's heartbeats
+        self._sim = RestartWatch(SEQUENCE_SLACK)  # sim_node's heartbeats and writers
+        self._graph_checked = float("-inf")
 
     # -- lifecycle --------------------------------------------------------------------------------
     def configure(self) -> None:
@@ -129,18 +131,26 @@ class NavigatorNode(LifecycleNode):
         ours runs: a new process, so that episode no longer exists and no status of it will
         come. (Its first beats, unconfigured, are sent before discovery has matched us: they
         are lost, so the state alone would miss most restarts.)"""
-        if msg.node != SIM_NODE:
-            return
-        seq, last = int(msg.sequence), self._sim_sequence
-        self._sim_sequence = seq if last is None or seq < last - SEQUENCE_SLACK else max(last, seq)
-        restarted = last is not None and seq < last - SEQUENCE_SLACK
+        if msg.node == SIM_NODE and self._sim.beat(msg.sequence):
+            self._sim_restarted()
+
+    def _sim_restarted(self) -> None:
         running = self.goal is not None and self.tracker is not None and not self.tracker.finished
-        if restarted and running and not self._lost:
+        if running and not self._lost:
             self._lost = SIM_LOST
             self.warn(f"FindSound: {self.tracker.episode_id}: {SIM_LOST}")
 
     def on_timer(self) -> None:
         now = time.monotonic()
+        if now - self._graph_checked >= GRAPH_PERIOD:
+            self._graph_checked = now
+            writers = [
+                info.endpoint_gid
+                for info in self.get_publishers_info_by_topic(HEARTBEAT_TOPIC)
+                if f"{info.node_namespace.rstrip('/')}/{info.node_name}" == SIM_NODE
+            ]
+            if self._sim.writers(writers):
+                self._sim_restarted()
         for wait in list(self._waits):
             condition, deadline, future = wait
             if condition() or now > deadline:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
-from avgen_bringup.navigation import EpisodeTracker, goal_problem
+from avgen_bringup.navigation import MAX_WRITERS, EpisodeTracker, RestartWatch, goal_problem
 
 
 def status(episode_id="test_unheard/0000", step=0, state=0, reason="", **kw):
@@ -57,3 +57,29 @@ def test_a_goal_whose_timeout_is_not_a_number_of_seconds_is_refused_with_the_rea
     assert goal_problem(0.0) is None and goal_problem(30.0) is None and goal_problem(1e-300) is None
     for bad in (math.nan, math.inf, -math.inf, -1.0):
         assert "timeout must be a finite number of seconds" in goal_problem(bad)
+
+
+def test_a_restart_is_seen_in_the_heartbeat_sequence_beyond_a_late_delivery():
+    w = RestartWatch(slack=4)
+    assert not any(w.beat(s) for s in range(0, 40))
+    assert not w.beat(37)  # a late beat of the same process
+    assert w.beat(3)  # counting from 0 again: a new process
+    assert not any(w.beat(s) for s in range(4, 9))
+
+
+def test_a_restart_after_a_short_lived_process_is_seen_in_the_graph():
+    """The campaign's two hangs: sim_node killed a few seconds after its own restart. Of that
+    process the navigator heard beats 0-5; the next one's first heard beat was 6, not below them,
+    so the sequence missed the restart while its new writer appeared in the graph."""
+    w = RestartWatch(slack=4)
+    assert not w.writers([])  # nothing discovered yet
+    assert not w.writers([[1] * 16])  # the first writer is the node's start, not a restart
+    assert not any(w.beat(s) for s in range(0, 6))
+    assert not w.writers([[1] * 16])
+    assert not w.beat(6)  # the next process's first heard beat: the sequence cannot tell
+    assert w.writers([[1] * 16, [2] * 16])  # the dead writer lingers in the graph; a new one appeared
+    assert not w.writers([[2] * 16])
+    assert not w.writers([[1] * 16, [2] * 16])  # a known writer coming back is no restart
+    for n in range(3, 3 + 2 * MAX_WRITERS):  # many restarts: the memory stays bounded
+        assert w.writers([[n % 256, n // 256] + [0] * 14])
+    assert len(w._writers) == MAX_WRITERS
