@@ -12,9 +12,10 @@ soft SPL, SNA, distance to goal, actions, collisions, reason): SUCCEEDED when th
 the sound, ABORTED when the episode failed (a wrong STOP, the step limit) or could not start. A
 cancel stops the episode (/avgen/stop_episode) and returns CANCELED with where it stood; so does a
 goal that runs longer than its ``timeout`` (or ``episode_timeout``), as ABORTED. A sim_node that
-restarts mid-episode (its heartbeats' sequence starts again: a new process, whose episode is
-gone) aborts the goal at once with the reason "sim_node restarted mid-episode: the episode was
-lost" instead of waiting for the timeout. One goal at a time: a second one is rejected while one runs.
+restarts mid-episode (its heartbeats' sequence starts again, or a new heartbeat writer of it
+appears in the graph: a new process, whose episode is gone) aborts the goal at once with the
+reason "sim_node restarted mid-episode: the episode was lost" instead of waiting for the timeout.
+One goal at a time: a second one is rejected while one runs.
 
 A lifecycle node: ``configure`` creates the service clients; ``activate`` starts the action
 server and the subscriptions; ``deactivate`` aborts a running goal. The bookkeeping is
