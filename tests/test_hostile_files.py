@@ -683,6 +683,7 @@ def test_summary_line(request: pytest.FixtureRequest, tmp_path: Path) -> None:
     refused = sum(RESULTS[c.name] for c in CASES)
     line = f"hostile files: {len(CASES)} refused cleanly: {refused}"
     print(line)
+    request.node.user_properties.append(("fault summary", line))  # the suite's closing lines, from any worker
     reporter = request.config.pluginmanager.get_plugin("terminalreporter")
     capture = request.config.pluginmanager.get_plugin("capturemanager")
     if reporter is not None and capture is not None:  # none on an xdist worker: the line is in the output
