@@ -839,27 +839,23 @@ def _spawn(
     # spawn logs a warning as it ends the other processes after one failed: expected here
     logging.getLogger("torch.multiprocessing.spawn").setLevel(logging.ERROR)
     try:
-        _start(mp, errors, config, out_dir, seed, resume, nproc, max_updates)
+        mp.spawn(
+            _worker,
+            args=(
+                nproc,
+                _free_port(),
+                config,
+                str(out_dir),
+                config.train.seed if seed is None else seed,
+                resume,
+                max_updates,
+                os.getpid(),
+                errors,
+            ),
+            nprocs=nproc,
+            join=True,
+        )
     except mp.ProcessExitedException:
         if errors.empty():
             raise
         raise AvgenError(errors.get()) from None
-
-
-def _start(mp, errors, config, out_dir, seed, resume, nproc, max_updates) -> None:
-    mp.spawn(
-        _worker,
-        args=(
-            nproc,
-            _free_port(),
-            config,
-            str(out_dir),
-            config.train.seed if seed is None else seed,
-            resume,
-            max_updates,
-            os.getpid(),
-            errors,
-        ),
-        nprocs=nproc,
-        join=True,
-    )

@@ -244,9 +244,9 @@ class WaypointEnv:
             cost = np.full(NUM_WAYPOINTS, np.iinfo(np.int32).max, dtype=np.int64)
             candidates = index[allowed]
             nodes = g.nodes_at(waypoint_positions(candidates, tuple(pose[e]), g.grid_size))
-            on_graph = nodes >= 0
-            reached = hops[nodes[on_graph]] >= 0
-            cost[candidates[on_graph][reached]] = hops[nodes[on_graph][reached]]
+            ok = nodes >= 0
+            ok[ok] = hops[nodes[ok]] >= 0  # on the graph and connected to the goal
+            cost[candidates[ok]] = hops[nodes[ok]]
             best = cost.min()
             out[e] = (cost == best) & allowed if best < np.iinfo(np.int32).max else allowed
         return out

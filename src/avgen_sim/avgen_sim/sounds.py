@@ -552,11 +552,10 @@ def harmonic_partials(
     """sum_k amps[k-1] * sin(k * phase + offsets[k-1]) over the partials k below ``nyq`` at each
     sample's frequency ``f``: a generated tone. The reference draws one sine per partial and
     sample (about 30 x 16,000 on average); the kernel rotates the partials' phasors instead."""
+    out = np.zeros(len(phase))
     if kernels.compiled():
-        out = np.zeros(len(phase))
         _harmonic_kernel(phase, f, float(nyq), amps, np.cos(offsets), np.sin(offsets), out)
         return out
-    out = np.zeros(len(phase))
     for k in range(1, len(amps) + 1):
         out += amps[k - 1] * (k * f < nyq) * np.sin(k * phase + offsets[k - 1])
     return out
