@@ -89,8 +89,14 @@ class ImitationConfig:
     # Earlier rollouts trained on again after every imitation update, one pass each (DAgger's
     # aggregated data set, bounded): collection is what costs here, not the network.
     replay: int = 0
+    # The label loss at decisions on the goal node or one hop from it (STOP, or the last step) counts
+    # this many times (1: as every other). Most failures of the imitated agents end there: a STOP one
+    # node short, or no STOP on arrival (docs/presets.md).
+    arrival_weight: float = 1.0
 
     def __post_init__(self) -> None:
+        if not self.arrival_weight > 0:
+            raise ValueError(f"imitation.arrival_weight must be above 0, got {self.arrival_weight}")
         for name in ("beta_start", "beta_end"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"imitation.{name} must be in 0..1, got {getattr(self, name)}")

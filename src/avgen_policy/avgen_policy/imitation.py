@@ -28,16 +28,20 @@ import numpy as np
 import torch
 
 
-def imitation_loss(logits: torch.Tensor, targets: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def imitation_loss(
+    logits: torch.Tensor, targets: torch.Tensor, weights: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """(loss, accuracy) of imitating a teacher that names a *set* of equally good actions.
 
     ``targets`` (..., A) bool marks the teacher's choices (many waypoints tie on geodesic
     distance). The loss is the negative log of the probability the policy gives the whole set,
     so any split of the mass among tied choices is optimal (a single hard label among ties is
-    noise). Accuracy: the share of samples whose most likely action is in the set."""
+    noise). ``weights`` (...) make it a weighted mean over samples (``arrival_weight``).
+    Accuracy: the share of samples whose most likely action is in the set (unweighted)."""
     targets = targets.bool()
     inside = torch.logsumexp(logits.masked_fill(~targets, float("-inf")), dim=-1)
-    loss = (torch.logsumexp(logits, dim=-1) - inside).mean()
+    nll = torch.logsumexp(logits, dim=-1) - inside
+    loss = nll.mean() if weights is None else (nll * weights).sum() / weights.sum().clamp_min(1e-8)
     accuracy = targets.gather(-1, logits.argmax(dim=-1, keepdim=True)).float().mean()
     return loss, accuracy
 

@@ -27,7 +27,7 @@ MASKED = -1e9
 GOAL_DIMS = 3  # cos bearing, sin bearing, log(1 + distance [m])
 # Observation keys that only training has (AFSO's alternative audio, the oracle's labels, the goal
 # head's target): never a policy input.
-TRAINING_KEYS = ("alt_spectrogram", "oracle", "goal")
+TRAINING_KEYS = ("alt_spectrogram", "oracle", "arrival", "goal")
 
 
 def _conv_out(size: int, kernel: int, stride: int) -> int:

@@ -164,9 +164,15 @@ class _TrainForward(nn.Module):
 
 class PPO:
     def __init__(
-        self, policy: RecurrentPolicy, config: PPOConfig, afso: AFSOConfig | None = None, seed: int = 0
+        self,
+        policy: RecurrentPolicy,
+        config: PPOConfig,
+        afso: AFSOConfig | None = None,
+        seed: int = 0,
+        arrival_weight: float = 1.0,
     ) -> None:
         self.policy, self.config = policy, config
+        self.arrival_weight = arrival_weight  # imitation.arrival_weight: the label loss at arrival
         self.afso = afso if afso is not None and afso.enabled else None
         self.optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr, eps=config.adam_eps)
         forward = _TrainForward(policy)
@@ -212,6 +218,12 @@ class PPO:
         T, E = rollout.T, rollout.E
         obs = {k: torch.from_numpy(v[:T]).to(dev) for k, v in rollout.obs.items() if k not in TRAINING_KEYS}
         teacher = torch.from_numpy(rollout.obs["oracle"][:T]).to(dev) if imitate else None
+        label_weights = None
+        if imitate and self.arrival_weight != 1.0:
+            if "arrival" not in rollout.obs:
+                raise ValueError("imitation.arrival_weight needs the rollout's arrival flags (obs 'arrival')")
+            arrival = torch.from_numpy(rollout.obs["arrival"][:T]).to(dev)
+            label_weights = torch.where(arrival.bool(), self.arrival_weight, 1.0).float()
         goal_target = None
         if cfg.goal_coef > 0:
             if "goal" not in rollout.obs:
@@ -267,7 +279,8 @@ class PPO:
                     cfg.clipped_value_loss,
                 )
                 if teacher is not None:
-                    policy_loss, accuracy = imitation_loss(logits, teacher[:, envs])
+                    weights = label_weights[:, envs] if label_weights is not None else None
+                    policy_loss, accuracy = imitation_loss(logits, teacher[:, envs], weights)
                     stats["imitation_accuracy"] += float(accuracy)
                 loss = policy_loss + value_coef * value_loss - cfg.entropy_coef * entropy
                 afso_loss = torch.zeros(())

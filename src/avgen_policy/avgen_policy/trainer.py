@@ -131,7 +131,9 @@ class Trainer:
         self.env = build_env(config, self.library, episodes or self.sampler, config.ppo.num_envs, seed=worker_seed)
         self.device = resolve_device(config.train.device)
         self.policy = build_policy(config).to(self.device)
-        self.ppo = PPO(self.policy, config.ppo, config.afso, seed=worker_seed)
+        self.ppo = PPO(
+            self.policy, config.ppo, config.afso, seed=worker_seed, arrival_weight=config.imitation.arrival_weight
+        )
         self.agent = Agent(self.policy, config.ppo.num_envs, deterministic=False, seed=worker_seed)
         self.mix_rng = np.random.default_rng(worker_seed + 29)  # DAgger's oracle-or-policy draws
         self.replay: deque[Rollout] = deque(maxlen=max(1, config.imitation.replay))  # earlier labelled rollouts

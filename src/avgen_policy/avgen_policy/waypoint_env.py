@@ -66,6 +66,12 @@ def pool_max(x: np.ndarray, k: int) -> np.ndarray:
     return np.maximum.reduce([x[..., i::k, j::k] for i in range(k) for j in range(k)])
 
 
+def arrival_flags(core: BatchedNavEnv) -> np.ndarray:
+    """(E,) bool: the agent stands on the goal node or one hop from it, where the decision is STOP
+    or the last step to the goal (the imitation loss weighs these by ``imitation.arrival_weight``)."""
+    return core.goal_hops() <= 1
+
+
 class AugmentedAudio:
     """The environments' audio provider: an :class:`AudioRenderer` whose per-episode source is
     drawn through sound augmentation, plus AFSO's alternative spectrograms."""
@@ -191,6 +197,7 @@ class WaypointEnv:
         obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic, "navigable": navigable}
         if self.oracle_labels:
             obs["oracle"] = self.oracle_targets()
+            obs["arrival"] = arrival_flags(self.core)
         if self.goal_labels:
             obs["goal"] = self.core.goal_vectors()
         if self.alternatives:
@@ -375,6 +382,7 @@ class LowLevelEnv:
         obs = {"depth": obs["depth"], "spectrogram": obs["spectrogram"]}
         if self.oracle_labels:
             obs["oracle"] = self.core.oracle_action_sets()
+            obs["arrival"] = arrival_flags(self.core)
         if self.goal_labels:
             obs["goal"] = self.core.goal_vectors()
         if self.alternatives:

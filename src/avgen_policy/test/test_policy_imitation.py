@@ -43,6 +43,20 @@ def test_any_split_among_tied_choices_is_optimal():
     assert g[0] < 0 and g[1] < 0 and g[2] > 0 and g[0] == g[1]  # descent raises both choices equally
 
 
+def test_arrival_weight_makes_the_loss_a_weighted_mean_over_decisions():
+    """A weight of 3 on one of two samples is the same loss as that sample seen three times."""
+    logits = torch.tensor([[0.0, 2.0, -1.0], [1.0, 0.0, 0.5]])
+    targets = torch.tensor([[True, False, False], [False, True, False]])
+    weighted, _ = imitation_loss(logits, targets, torch.tensor([3.0, 1.0]))
+    repeated, _ = imitation_loss(logits[[0, 0, 0, 1]], targets[[0, 0, 0, 1]])
+    assert weighted.item() == pytest.approx(repeated.item(), rel=1e-6)
+    assert imitation_loss(logits, targets, torch.ones(2))[0].item() == pytest.approx(
+        imitation_loss(logits, targets)[0].item(), rel=1e-6
+    )
+    with pytest.raises(ValueError, match="arrival_weight must be above 0"):
+        ImitationConfig(updates=1, arrival_weight=0.0)
+
+
 def test_beta_falls_linearly_and_the_phase_ends():
     cfg = ImitationConfig(updates=10, beta_start=1.0, beta_end=0.2, beta_updates=4)
     assert [cfg.beta(u) for u in (0, 2, 4, 9)] == pytest.approx([1.0, 0.6, 0.2, 0.2])
@@ -76,7 +90,16 @@ def oracle_rollout():
     for _ in range(40):
         if not active.any():
             break
-        labels.append((obs["oracle"].copy(), obs["navigable"].copy(), env.core.node - env.core.goal, active.copy()))
+        labels.append(
+            (
+                obs["oracle"].copy(),
+                obs["navigable"].copy(),
+                env.core.node - env.core.goal,
+                active.copy(),
+                obs["arrival"].copy(),
+                env.core.distance.copy(),
+            )
+        )
         obs, _, done, info = env.step(env.oracle_waypoints(), active)
         metrics.update(info["metrics"])
         active &= ~done
@@ -92,13 +115,18 @@ def test_oracle_finds_the_goal_through_the_agents_own_pipeline(oracle_rollout):
 
 def test_oracle_labels_are_allowed_waypoints_and_stop_only_at_the_goal(oracle_rollout):
     labels, _ = oracle_rollout
-    for targets, navigable, offset_to_goal, active in labels:
+    arrivals = 0
+    for targets, navigable, offset_to_goal, active, arrival, distance in labels:
+        # arrival: on the goal node or one 1 m hop from it (the val homes' grid is 1 m)
+        assert (arrival[active] == (distance[active] <= 1.0 + 1e-9)).all()
+        arrivals += int((arrival & active).sum())
         for e in np.flatnonzero(active):
             assert targets[e].any()
             assert not (targets[e] & ~navigable[e]).any()  # never a waypoint the mask forbids
             assert targets[e, STOP_INDEX] == (offset_to_goal[e] == 0)
             if targets[e, STOP_INDEX]:
-                assert targets[e].sum() == 1
+                assert targets[e].sum() == 1 and arrival[e]
+    assert arrivals >= 5  # at least the STOP decision of every successful episode
 
 
 def test_waypoint_oracle_is_an_evaluate_reference_agent():

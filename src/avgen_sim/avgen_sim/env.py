@@ -359,6 +359,12 @@ class BatchedNavEnv:
             ]
         )
 
+    def goal_hops(self) -> np.ndarray:
+        """(E,) int: navigation-graph hops from each env's node to its goal (0: on the goal node).
+        Privileged: it weights the imitation loss at arrival (``imitation.arrival_weight``)."""
+        offsets = self._offset_arr[self.scene]
+        return self._hops[np.arange(self.num_envs), self.node - offsets].astype(np.int64)
+
     def goal_vectors(self) -> np.ndarray:
         """(E, 3) float32: where each env's goal is from the agent, in its own frame (REP-103:
         x ahead, y left) as (cos bearing, sin bearing, log(1 + metres)), straight-line. Privileged:
