@@ -37,11 +37,12 @@ test-faults: setup ## the long fault-injection tests only (marked faults: SIGKIL
 demo: setup ## the ROS node graph (lifecycle nodes, FindSound goals) on 5 test episodes with unheard sounds (shipped av_gen); pictures in runs/demo
 	@$(RUN) ros2 run avgen_bringup stack --episodes 5 --split test_unheard --checkpoint av_gen --out runs/demo
 
-benchmark: setup ## every benchmark, JSON into runs/benchmarks/ (simulator, training throughput, closed loop; compiled kernels beside the reference path)
+benchmark: setup ## every benchmark, JSON into runs/benchmarks/ (simulator, training throughput, the network alone, closed loop; compiled kernels beside the reference path)
 	@mkdir -p runs/benchmarks
 	@$(RUN) ros2 run avgen_sim benchmark > runs/benchmarks/sim.json && cat runs/benchmarks/sim.json
 	@$(RUN) ros2 run avgen_policy benchmark --weights shipped --nproc 1 > runs/benchmarks/policy_nproc1.json && cat runs/benchmarks/policy_nproc1.json
 	@$(RUN) ros2 run avgen_policy benchmark --weights shipped --nproc 2 > runs/benchmarks/policy.json && cat runs/benchmarks/policy.json
+	@$(RUN) ros2 run avgen_policy network_benchmark > runs/benchmarks/network.json && cat runs/benchmarks/network.json
 	@$(RUN) ros2 run avgen_bringup benchmark --checkpoint av_wan --json runs/benchmarks/loop.json > /dev/null
 	@cat runs/benchmarks/loop.json
 

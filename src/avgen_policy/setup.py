@@ -23,6 +23,7 @@ setup(
             "ship_model = avgen_policy.tools.ship_model:main",
             "evaluate = avgen_policy.tools.evaluate:main",
             "learning_curves = avgen_policy.tools.learning_curves:main",
+            "network_benchmark = avgen_policy.tools.network_benchmark:main",
             "localisation_probe = avgen_policy.tools.localisation_probe:main",
             "stop_diagnostics = avgen_policy.tools.stop_diagnostics:main",
             "policy_node = avgen_policy.policy_node:main",
