@@ -166,6 +166,7 @@ class AcousticScene:
         self._enclosures: dict[tuple, Enclosure] = {}
         self._tails: dict[str, np.ndarray] = {}
         self._room_raster: np.ndarray | None = None
+        self._door_centres: np.ndarray | None = None
         self.head = SofaHRTF(cfg.sofa_path, cfg.sample_rate) if cfg.sofa_path else cfg.head
         self._diff_lp = scipy_signal().butter(1, cfg.diffraction_lowpass_hz, fs=cfg.sample_rate)
         self._furniture = scene.boxes[scene.kinds == FURNITURE]
@@ -452,7 +453,10 @@ class AcousticScene:
     def _door_width(self, xy: np.ndarray) -> float:
         if not self.scene.doors:
             return 1.0
-        d = [np.hypot(door.centre[0] - xy[0], door.centre[1] - xy[1]) for door in self.scene.doors]
+        if self._door_centres is None:  # once per scene: the Python loop over doors was a tenth of arrivals()
+            self._door_centres = np.array([door.centre for door in self.scene.doors], dtype=np.float64)
+        c = self._door_centres
+        d = np.hypot(c[:, 0] - xy[0], c[:, 1] - xy[1])  # the same values as door by door: argmin the same
         return float(self.scene.doors[int(np.argmin(d))].width)
 
     def _images(self, src: np.ndarray, listener: np.ndarray, enc: Enclosure):

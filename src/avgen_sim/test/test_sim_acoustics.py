@@ -246,3 +246,21 @@ def test_44k_option_renders_at_that_rate():
     assert schroeder_t20(room.data) * FS / 44100 == pytest.approx(room.rt60, rel=0.15)  # the same decay in seconds
     free = BRIRModel(FREE, AcousticConfig(sample_rate=44100, surfaces=False)).brir((0.0, 0.0), (5.0, 0.0), np.pi)
     assert abs(int(np.argmax(np.abs(free.data[0]))) - 5.0 / C * 44100) <= 1.0
+
+
+def test_coupled_reverb_uses_the_nearest_doors_width():
+    """The width of the door nearest a point (the coupled reverb's aperture), in homes with many
+    doors of different widths: the vectorised lookup picks the door a door-by-door scan picks."""
+    library = SceneLibrary()
+    rng = np.random.default_rng(3)
+    checked = 0
+    for sid in scene_ids("train")[:6]:
+        scene = library.get(sid).scene
+        acoustics = AcousticScene(scene)
+        x0, y0, x1, y1 = scene.bounds
+        for xy in rng.uniform([x0, y0], [x1, y1], size=(200, 2)):
+            d = [np.hypot(door.centre[0] - xy[0], door.centre[1] - xy[1]) for door in scene.doors]
+            assert acoustics._door_width(xy) == scene.doors[int(np.argmin(d))].width
+            checked += 1
+        assert len({door.width for door in scene.doors}) > 1 or len(scene.doors) < 2
+    assert checked == 1200
