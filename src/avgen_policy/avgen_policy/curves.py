@@ -117,7 +117,7 @@ def plateau(log: RunLog, key: str = "reward", window: int = 50, tolerance: float
     }
 
 
-def summary(log: RunLog, window: int = 50, tolerance: float = 0.05) -> dict:
+def summary(log: RunLog, window: int = 50, tolerance: float = 0.05, key: str = "reward") -> dict:
     """What a reader of a run wants first: its length, its end, its plateau, its validations."""
     t = log.train
     last = {k: float(t[k][-1]) for k in ("update", "decisions", "elapsed_s") if k in t}
@@ -132,7 +132,7 @@ def summary(log: RunLog, window: int = 50, tolerance: float = 0.05) -> dict:
         "decisions": int(last.get("decisions", 0)),
         "minutes": round(last.get("elapsed_s", 0.0) / 60.0, 1),
         f"last_{window}_updates": tail,
-        "plateau": plateau(log, "reward", window, tolerance),
+        "plateau": plateau(log, key, window, tolerance),
         "validation": val,
     }
 

@@ -111,3 +111,13 @@ def test_tool_draws_and_reports_every_run(tmp_path: Path) -> None:
 def test_tool_bad_input_is_a_clear_error(args: list[str], needle: str) -> None:
     r = run_tool(*args)
     assert r.returncode == 1 and needle in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_a_run_that_imitated_throughout_is_judged_by_its_label_accuracy():
+    """A DAgger run's training reward falls as beta does; its label accuracy is what learning moves."""
+    from avgen_policy.tools.ship_model import plateau_key
+
+    assert plateau_key({"imitation": {"updates": 450}}, 425) == "imitation_accuracy"
+    assert plateau_key({"imitation": {"updates": 200}}, 300) == "reward"  # PPO after the warm start
+    assert plateau_key({"imitation": {"updates": 0}}, 300) == "reward"
+    assert plateau_key({}, 300) == "reward"

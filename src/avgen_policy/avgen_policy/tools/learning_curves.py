@@ -1,6 +1,8 @@
 """Learning curves of training runs: a figure (training reward, SR / SPL, validation SR / SPL and
 distance to goal against decisions) and, on stdout, JSON per run with its length, the means over
-its last updates, its validations and the plateau test of the training reward.
+its last updates, its validations and the plateau test of the training reward (``--key``: of
+another column of train.csv, such as ``imitation_accuracy`` for a run that imitates the oracle,
+whose training reward is that of rollouts the oracle half drives).
 
 Plateau: with windows of --window updates, the run has reached its plateau when the last window
 improved on the one before by at most --tolerance of the whole gain (first window to best one).
@@ -38,6 +40,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--x", choices=("decisions", "updates", "minutes"), default="decisions", help="x axis (default decisions)"
     )
+    p.add_argument(
+        "--key",
+        default="reward",
+        help="train.csv column of the plateau test (default reward; imitation_accuracy for a DAgger run)",
+    )
     p.add_argument("--json", help="also write the JSON to this file")
     args = p.parse_args(argv)
     if args.window < 1:
@@ -46,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         raise ConfigError("--tolerance must be within [0, 1]")
     logs = [load_run(r) for r in args.runs]
     out = draw(logs, args.out or Path(args.runs[0]) / "curves.png", window=args.window, x_axis=args.x)
-    result = {"figure": str(out), "runs": [summary(g, args.window, args.tolerance) for g in logs]}
+    result = {"figure": str(out), "runs": [summary(g, args.window, args.tolerance, args.key) for g in logs]}
     text = json.dumps(result, indent=1)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

@@ -124,10 +124,17 @@ def run_log(run: Path, upto: int | None = None) -> curves.RunLog:
     return curves.RunLog(log.name, train, val)
 
 
-def run_plateau(run: Path, upto: int | None = None) -> dict | None:
-    """The plateau test of the run's training reward (None for a folder without training logs)."""
+def plateau_key(cfg: dict, updates: int) -> str:
+    """The train.csv column whose plateau says whether a run still learns: the label accuracy for a
+    run that imitated for all its updates (its training reward is that of rollouts the oracle drives
+    with probability beta, and falls as beta does), the training reward otherwise."""
+    return "imitation_accuracy" if updates and imitated(cfg, updates) >= updates else "reward"
+
+
+def run_plateau(run: Path, upto: int | None = None, key: str = "reward") -> dict | None:
+    """The plateau test of column ``key`` of the run's log (None for a folder without training logs)."""
     try:
-        return curves.plateau(run_log(run, upto))
+        return curves.plateau(run_log(run, upto), key)
     except curves.RunLogError:
         return None
 
@@ -205,11 +212,17 @@ def markdown(card: dict) -> str:
             )
             or "none"
         ),
-        f"- plateau test of the training reward (`learning_curves`): {plateau_text(card.get('plateau'))}"
+        (
+            "- plateau test of the label accuracy on new rollouts (`learning_curves --key imitation_accuracy`; "
+            "the training reward is that of rollouts the oracle drives with probability beta): "
+            if (card.get("plateau") or {}).get("key") == "imitation_accuracy"
+            else "- plateau test of the training reward (`learning_curves`): "
+        )
+        + plateau_text(card.get("plateau"))
         + (
             " (while imitating, the training reward is that of rollouts the oracle drives with probability beta: "
             "it falls as beta does, so this test says little about learning there)"
-            if imitated(cfg, p["update"])
+            if imitated(cfg, p["update"]) and (card.get("plateau") or {}).get("key") != "imitation_accuracy"
             else ""
         )
         + (f" (the reward of the episodes of {p.get('metrics_of', 'process 0')})" if p.get("processes", 1) > 1 else ""),
@@ -325,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
         "last_train_row": rows[-1] if rows else {},
         "last_val_row": (all_rows(args.run / "val.csv", upto) or [{}])[-1],
         "validation": all_rows(args.run / "val.csv", upto),
-        "plateau": run_plateau(args.run, upto),
+        "plateau": run_plateau(args.run, upto, plateau_key(to_dict(config), payload["provenance"]["update"])),
         "evaluation": evaluation,
         "config": to_dict(config),
         "departures": departures(config),
