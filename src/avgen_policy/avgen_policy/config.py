@@ -8,6 +8,7 @@ wrong type fails naming it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -95,8 +96,8 @@ class ImitationConfig:
     arrival_weight: float = 1.0
 
     def __post_init__(self) -> None:
-        if not self.arrival_weight > 0:
-            raise ValueError(f"imitation.arrival_weight must be above 0, got {self.arrival_weight}")
+        if not (self.arrival_weight > 0 and math.isfinite(self.arrival_weight)):
+            raise ValueError(f"imitation.arrival_weight must be a finite number above 0, got {self.arrival_weight}")
         for name in ("beta_start", "beta_end"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"imitation.{name} must be in 0..1, got {getattr(self, name)}")

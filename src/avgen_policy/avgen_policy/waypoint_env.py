@@ -67,9 +67,11 @@ def pool_max(x: np.ndarray, k: int) -> np.ndarray:
 
 
 def arrival_flags(core: BatchedNavEnv) -> np.ndarray:
-    """(E,) bool: the agent stands on the goal node or one hop from it, where the decision is STOP
-    or the last step to the goal (the imitation loss weighs these by ``imitation.arrival_weight``)."""
-    return core.goal_hops() <= 1
+    """(E,) bool: the agent stands on the goal node or on a neighbour of it, where the imitated
+    agents fail most (a STOP one node short, no STOP on arrival); the imitation loss weighs these
+    decisions by ``imitation.arrival_weight``."""
+    hops = core.goal_hops()
+    return (hops >= 0) & (hops <= 1)
 
 
 class AugmentedAudio:

@@ -53,8 +53,10 @@ def test_arrival_weight_makes_the_loss_a_weighted_mean_over_decisions():
     assert imitation_loss(logits, targets, torch.ones(2))[0].item() == pytest.approx(
         imitation_loss(logits, targets)[0].item(), rel=1e-6
     )
-    with pytest.raises(ValueError, match="arrival_weight must be above 0"):
+    with pytest.raises(ValueError, match="arrival_weight must be a finite number above 0"):
         ImitationConfig(updates=1, arrival_weight=0.0)
+    with pytest.raises(ValueError, match="finite"):
+        ImitationConfig(updates=1, arrival_weight=float("inf"))
 
 
 def test_beta_falls_linearly_and_the_phase_ends():
@@ -177,6 +179,7 @@ def test_av_nav_labels_are_the_shortest_path_actions():
     while active.any():
         assert (obs["oracle"][active].any(axis=1)).all()
         assert (obs["oracle"][:, STOP] == (env.core.node == env.core.goal)).all()
+        assert (obs["arrival"] == (env.core.distance <= 1.0 + 1e-9)).all()  # the goal node or a neighbour
         actions = np.array([rng.choice(np.flatnonzero(row)) for row in obs["oracle"]])
         obs, _, done, info = env.step(actions, active)
         steps += active
@@ -184,3 +187,27 @@ def test_av_nav_labels_are_the_shortest_path_actions():
             assert m["success"] and m["spl"] == pytest.approx(1.0)
         active &= ~done
     assert (steps == needed).all()
+
+
+def test_arrival_weight_trains_and_needs_the_arrival_flags(tmp_path: Path):
+    """A run with arrival_weight trains (finite label loss); an update on a rollout without the
+    flags says what is missing instead of weighting nothing."""
+    eps = load_split("val_unheard")[:2]
+    cfg = load_config(
+        "av_wan",
+        "cpu",
+        {
+            "ppo": {"num_envs": 2, "num_steps": 4, "updates": 2, "minibatches": 1},
+            "imitation": {"updates": 2, "replay": 1, "arrival_weight": 3.0},
+            "model": {"hidden": 32},
+            "train": {"val_every": 10**6, "val_episodes": 2, "checkpoint_every": 50, "nproc": 1},
+        },
+    )
+    trainer = Trainer(cfg, tmp_path, progress=False, episodes=eps)
+    trainer.run()
+    rows = list(csv.DictReader((tmp_path / "train.csv").read_text().splitlines()))
+    assert len(rows) == 2 and all(np.isfinite(float(r["policy_loss"])) for r in rows)
+    rollout = trainer.replay[-1]
+    del rollout.obs["arrival"]
+    with pytest.raises(ValueError, match="arrival"):
+        trainer.ppo.update(rollout, imitate=True)

@@ -12,8 +12,9 @@ times only the network on it, one variant after the other in the same process:
 - ``threads_N``: ``torch.set_num_threads(N)`` (a process that has the machine to itself);
 - ``channels_last``: the network's weights in NHWC order (its convolutions then run in NHWC);
 - ``minibatches_M``: the rollout's environments split into M minibatches (M divides num_envs);
-- ``torch_compile``: the update's forward pass through ``torch.compile`` (inductor; its compile
-  time is reported apart, and a failure to compile is reported, not raised).
+- ``torch_compile``: the update's forward pass through ``torch.compile`` (inductor; the GRU and the
+  episode-segment loop stay eager, as Dynamo does not trace them; ``compile_s`` is the first,
+  compiling update; a failure to compile is reported, not raised).
 
 Each variant runs ``--repeats`` updates after one untimed one. ``update_ms_per_decision`` is an
 update's wall time over the rollout's decisions (with DAgger's replayed rollouts, as the preset
@@ -49,27 +50,28 @@ def collect_rollout(
 ) -> tuple[Trainer, Rollout, bool]:
     """A short training run of ``name``'s preset (no validation, no checkpoints) and the rollout
     of its last update, with whether that update imitated."""
-    overrides = {**(overrides or {}), "train": {"val_every": 10**9, "checkpoint_every": 10**9}}
+    overrides = dict(overrides or {})
+    overrides["train"] = {**overrides.get("train", {}), "val_every": 10**9, "checkpoint_every": 10**9}
     cfg = load_config(name, preset, overrides)
     kept: dict = {}
-    tmp = tempfile.mkdtemp(prefix="avgen-netbench-")
-    trainer = Trainer(cfg, tmp, max_updates=updates, progress=False)
-    trainer.validate_at_end = False
-    update = trainer._update
+    with tempfile.TemporaryDirectory(prefix="avgen-netbench-") as tmp:  # the run's last.pt and logs
+        trainer = Trainer(cfg, tmp, max_updates=updates, progress=False)
+        trainer.validate_at_end = False
+        update = trainer._update
 
-    def keep(rollout: Rollout, imitate: bool, beta: float) -> dict:
-        kept["rollout"], kept["imitate"] = rollout.copy(), imitate
-        return update(rollout, imitate, beta)
+        def keep(rollout: Rollout, imitate: bool, beta: float) -> dict:
+            kept["rollout"], kept["imitate"] = rollout.copy(), imitate
+            return update(rollout, imitate, beta)
 
-    trainer._update = keep
-    trainer.run()
-    trainer._update = update
+        trainer._update = keep
+        trainer.run()
+        trainer._update = update
     return trainer, kept["rollout"], kept["imitate"]
 
 
 def _time_update(trainer: Trainer, rollout: Rollout, imitate: bool, repeats: int) -> float:
     """Seconds per update on ``rollout``, DAgger's replay passes included (one untimed first)."""
-    replays = len(trainer.replay) if imitate and trainer.config.imitation.replay else 0
+    replays = trainer.config.imitation.replay if imitate else 0  # a run's steady state: a full replay
 
     def one() -> None:
         trainer.ppo.update(rollout, imitate=imitate)
@@ -118,7 +120,7 @@ def _measure(name: str, preset: str, variants: list[str], repeats: int, warmup: 
     out: dict = {
         "decisions_per_update": decisions,
         "imitation": imitate,
-        "replay_passes": len(trainer.replay) if imitate and trainer.config.imitation.replay else 0,
+        "replay_passes": trainer.config.imitation.replay if imitate else 0,
         "preset_minibatches": base_cfg.minibatches,
         "variants": {},
     }
@@ -166,6 +168,7 @@ def _measure(name: str, preset: str, variants: list[str], repeats: int, warmup: 
                 trainer.ppo.forward = torch.compile(forward)
                 trainer.ppo.update(rollout, imitate=imitate)  # compiles
                 compile_s = round(time.perf_counter() - t0, 1)
+                trainer.ppo.update(rollout, imitate=imitate)  # minibatches of other segment shapes
                 run(variant, compile_s=compile_s)
             except Exception as exc:  # a compiler the machine lacks, a graph inductor cannot take
                 out["variants"][variant] = {"error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}"}

@@ -131,6 +131,11 @@ def plateau_key(cfg: dict, updates: int) -> str:
     return "imitation_accuracy" if updates and imitated(cfg, updates) >= updates else "reward"
 
 
+def last_update(rows: list[dict]) -> int:
+    """The last update of the training log the card's figures use (0 for none)."""
+    return int(float(rows[-1]["update"])) if rows else 0
+
+
 def run_plateau(run: Path, upto: int | None = None, key: str = "reward") -> dict | None:
     """The plateau test of column ``key`` of the run's log (None for a folder without training logs)."""
     try:
@@ -338,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
         "last_train_row": rows[-1] if rows else {},
         "last_val_row": (all_rows(args.run / "val.csv", upto) or [{}])[-1],
         "validation": all_rows(args.run / "val.csv", upto),
-        "plateau": run_plateau(args.run, upto, plateau_key(to_dict(config), payload["provenance"]["update"])),
+        "plateau": run_plateau(args.run, upto, plateau_key(to_dict(config), last_update(rows))),
         "evaluation": evaluation,
         "config": to_dict(config),
         "departures": departures(config),
