@@ -90,9 +90,9 @@ class ImitationConfig:
     # Earlier rollouts trained on again after every imitation update, one pass each (DAgger's
     # aggregated data set, bounded): collection is what costs here, not the network.
     replay: int = 0
-    # The label loss at decisions on the goal node or one hop from it (STOP, or the last step) counts
-    # this many times (1: as every other). Most failures of the imitated agents end there: a STOP one
-    # node short, or no STOP on arrival (docs/presets.md).
+    # The label loss at decisions on the goal node or a neighbour of it counts this many times (1: as
+    # every other). Most failures of the imitated agents end there: a STOP one node short, or no STOP
+    # on arrival (docs/presets.md: measured, left at 1).
     arrival_weight: float = 1.0
 
     def __post_init__(self) -> None:
