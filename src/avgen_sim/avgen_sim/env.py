@@ -299,7 +299,7 @@ class BatchedNavEnv:
         self.path_length += moved * grid
         self.steps += act
         previous = self.distance
-        self.distance = self._hops[np.arange(self.num_envs), self.node - offsets] * grid
+        self.distance = self.goal_hops() * grid
         stop = act & (actions == STOP)
         success = stop & (self.node == self.goal)
         reward = (
@@ -360,10 +360,11 @@ class BatchedNavEnv:
         )
 
     def goal_hops(self) -> np.ndarray:
-        """(E,) int: navigation-graph hops from each env's node to its goal (0: on the goal node).
-        Privileged: it weights the imitation loss at arrival (``imitation.arrival_weight``)."""
+        """(E,) int: navigation-graph hops from each env's node to its goal (0: on the goal node, -1:
+        not connected). Privileged: the geodesic distance of the reward and the metrics, and the
+        decisions ``imitation.arrival_weight`` weights."""
         offsets = self._offset_arr[self.scene]
-        return self._hops[np.arange(self.num_envs), self.node - offsets].astype(np.int64)
+        return self._hops[np.arange(self.num_envs), self.node - offsets]
 
     def goal_vectors(self) -> np.ndarray:
         """(E, 3) float32: where each env's goal is from the agent, in its own frame (REP-103:
