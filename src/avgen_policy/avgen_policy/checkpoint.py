@@ -206,10 +206,71 @@ def load_policy(spec: str | Path, expect_agent: str | None = None, device: str =
 
     target = resolve_device(device)
     data, config = load(spec, expect_agent)
-    policy = build_policy(config)
-    load_weights(policy, data, resolve_model(str(spec)), f"an {config.agent} of this config")
+    path = resolve_model(str(spec))
+    if is_ensemble(data):
+        from avgen_policy.ensemble import PolicyEnsemble
+
+        configs = member_configs(data, path)
+        policy = PolicyEnsemble([build_policy(c) for c in configs])
+        what = f"an ensemble of {len(configs)} {config.agent} policies of these configs"
+    else:
+        policy, what = build_policy(config), f"an {config.agent} of this config"
+    load_weights(policy, data, path, what)
     policy.eval()
     return policy.to(target), config, data
+
+
+def is_ensemble(data: dict) -> bool:
+    """A shipped seed ensemble (:mod:`avgen_policy.ensemble`) rather than one policy."""
+    return "member_configs" in data
+
+
+def member_configs(data: dict, path: str | Path) -> list[AgentConfig]:
+    """The configs of an ensemble's members, checked to see the same observations."""
+    from avgen_policy.ensemble import check_compatible
+
+    raw = data.get("member_configs")
+    if not isinstance(raw, list) or len(raw) < 2:
+        raise CheckpointError(f"{path}: an ensemble needs a list of at least 2 member configs")
+    try:
+        configs = [from_dict(AgentConfig, c) for c in raw]
+        check_compatible(configs)
+    except (ConfigError, ValueError, TypeError) as exc:
+        raise CheckpointError(f"{path}: its ensemble members are invalid ({exc})") from None
+    return configs
+
+
+def member(data: dict, index: int, path: str | Path) -> tuple[dict, AgentConfig]:
+    """Member ``index`` of an ensemble checkpoint as a one-policy checkpoint (data, config); a
+    one-policy checkpoint is its own member 0. For tools that need one network's weights."""
+    if not is_ensemble(data):
+        if index != 0:
+            raise CheckpointError(f"{path}: one policy, not an ensemble: it has no member {index}")
+        return data, from_dict(AgentConfig, data["config"])
+    configs = member_configs(data, path)
+    if not 0 <= index < len(configs):
+        raise CheckpointError(f"{path}: an ensemble of {len(configs)} members has no member {index}")
+    prefix = f"members.{index}."
+    weights = {k[len(prefix) :]: v for k, v in data["model"].items() if k.startswith(prefix)}
+    out = {k: v for k, v in data.items() if k not in ("member_configs", "members")}
+    return {**out, "config": data["member_configs"][index], "model": weights}, configs[index]
+
+
+def ensemble_payload(members: list[dict], path_of: list[str | Path]) -> dict:
+    """One shipped file from several one-policy checkpoints: their weights under ``members.i.``,
+    their configs, and member 0's config as the ensemble's (the observation settings they share)."""
+    if len(members) < 2:
+        raise CheckpointError("an ensemble needs at least 2 checkpoints")
+    for data, path in zip(members, path_of, strict=True):
+        if is_ensemble(data):
+            raise CheckpointError(f"{path}: already an ensemble; give its members' checkpoints instead")
+    agents = {d["agent"] for d in members}
+    if len(agents) != 1:
+        raise CheckpointError(f"an ensemble's members must be one agent kind, got {sorted(agents)}")
+    configs = [d["config"] for d in members]
+    member_configs({"member_configs": configs}, ", ".join(str(p) for p in path_of))
+    weights = {f"members.{i}.{k}": v for i, d in enumerate(members) for k, v in d["model"].items()}
+    return {"agent": members[0]["agent"], "config": configs[0], "member_configs": configs, "model": weights}
 
 
 def load_weights(policy, data: dict, path: str | Path, what: str) -> None:

@@ -273,6 +273,50 @@ def test_ship_model_ships_a_copy_taken_mid_run_with_the_logs_up_to_it(
     assert drawn[-1] == [(100, 100)]
 
 
+def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Path, monkeypatch) -> None:
+    """Several --run ship one file that acts as one policy; the card gives every member's training
+    and the ensemble's evaluation, and mismatched arguments are clear errors."""
+    from avgen_policy.ensemble import PolicyEnsemble
+    from avgen_policy.tools import ship_model
+
+    data, _ = checkpoint.load(av_wan_run / "last.pt")
+    runs = []
+    for seed in (0, 1):
+        run_dir = tmp_path / f"s{seed}"
+        (run_dir / "snap").mkdir(parents=True)
+        (run_dir / "command.txt").write_text(f"ros2 run avgen_policy train --config av_wan --seed {seed}\n")
+        checkpoint.save(run_dir / "snap" / "u50.pt", {**data, "update": 50, "decisions": 12800, "seed": seed})
+        runs.append(run_dir)
+    evaluated = []
+
+    def fake_evaluation(path, *a):
+        evaluated.append(checkpoint.load_policy(path)[0])
+        m = {"episodes": 1, **{k: {"mean": 0.5, "ci95": [0.1, 0.9]} for k in ("sr", "spl", "sna", "distance_to_goal")}}
+        return {s: dict(m) for s in ship_model.SPLITS}
+
+    monkeypatch.setattr(ship_model, "evaluate_splits", fake_evaluation)
+    monkeypatch.setattr(ship_model.curves, "draw", lambda *a, **k: None)
+    out = tmp_path / "models"
+    base = ["--name", "ens", "--out", str(out), "--run", str(runs[0]), "--run", str(runs[1])]
+    why = "the copy at update 50"
+    assert ship_model.main([*base, "--checkpoint", "snap/u50.pt"]) == 1  # how it was chosen must be said
+    assert ship_model.main([*base, "--checkpoint", "snap/u50.pt", "--checkpoint", "last", "--checkpoint", "last"]) == 1
+    assert not (out / "ens.json").exists()
+    assert ship_model.main([*base, "--checkpoint", "snap/u50.pt", "--selected-by", why]) == 0
+    assert isinstance(evaluated[-1], PolicyEnsemble) and len(evaluated[-1].members) == 2
+    card = json.loads((out / "ens.json").read_text())
+    assert [m["provenance"]["seed"] for m in card["members"]] == [0, 1]
+    assert all(m["provenance"]["selected_by"] == why and m["logs_upto"] == 50 for m in card["members"])
+    assert card["commands"][:2] == [f"ros2 run avgen_policy train --config av_wan --seed {s}" for s in (0, 1)]
+    assert f"--run {runs[1]} --checkpoint snap/u50.pt" in card["commands"][2]
+    md = (out / "ens.md").read_text()
+    assert md == ship_model.markdown(card)
+    assert "A seed ensemble of 2 av_wan policies" in md and "## Member 1: seed 1" in md
+    assert "- all members together: 25,600 decisions" in md
+    shipped, _ = checkpoint.load(out / "ens.pt")
+    assert checkpoint.is_ensemble(shipped) and [p["seed"] for p in shipped["members"]] == [0, 1]
+
+
 def test_shipped_cards_are_ship_models_and_point_to_the_reasons_of_the_presets() -> None:
     """A regenerated card keeps nothing written by hand, so the reasons behind the presets live in
     docs/presets.md and every card points there."""

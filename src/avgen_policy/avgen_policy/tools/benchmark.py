@@ -61,7 +61,8 @@ def weights_overrides(name: str, preset: str, spec: str | None) -> dict:
     if not spec:
         return {}
     agent = load_config(name, preset).agent
-    _, ckpt_cfg = checkpoint.load(checkpoint.resolve_model(agent if spec == "shipped" else spec), expect_agent=agent)
+    path = checkpoint.resolve_model(agent if spec == "shipped" else spec)
+    _, ckpt_cfg = checkpoint.member(checkpoint.load(path, expect_agent=agent)[0], 0, path)
     return {"model": {"goal_head": ckpt_cfg.model.goal_head}, "ppo": {"goal_coef": ckpt_cfg.ppo.goal_coef}}
 
 
@@ -70,7 +71,7 @@ def start_weights(policy, cfg, spec: str) -> str:
     into ``policy``; returns the checkpoint's path. The benchmark then times the episodes of a
     trained agent (shorter ones, more resets and new poses) instead of a random one's."""
     path = checkpoint.resolve_model(cfg.agent if spec == "shipped" else spec)
-    data, _ = checkpoint.load(path, expect_agent=cfg.agent)
+    data, _ = checkpoint.member(checkpoint.load(path, expect_agent=cfg.agent)[0], 0, path)  # an ensemble's first
     checkpoint.load_weights(policy, data, path, f"the {cfg.name} network of this preset")
     return str(path)
 

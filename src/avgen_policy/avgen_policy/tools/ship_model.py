@@ -17,6 +17,13 @@ folder (default: avgen_policy/models/ of the source tree):
 ships a copy kept by train.keep_every (train validates on few episodes): the
 card says how it was chosen, and its logs, curves and plateau test end at that update.
 
+  ros2 run avgen_policy ship_model --name av_gen --episodes 1000 --nproc 2 \
+      --run runs/av_gen_s0 --checkpoint runs/av_gen_s0/snapshots/u450.pt \
+      --run runs/av_gen_s1 --checkpoint runs/av_gen_s1/snapshots/u450.pt --selected-by "the last copy"
+
+ships a seed ensemble of the runs (avgen_policy.ensemble: one file, the members' log-probabilities
+averaged at every decision); the card gives each member's training and the ensemble's evaluation.
+
   ros2 run avgen_policy ship_model --reevaluate av_gen --episodes 1000 --nproc 2
 
 re-evaluates a shipped model on the first N episodes of each test split and rewrites the
@@ -193,18 +200,69 @@ def imitation_text(cfg: dict) -> str:
 
 
 def markdown(card: dict) -> str:
+    members = card.get("members")
+    if members:
+        seeds = ", ".join(str(m["provenance"]["seed"]) for m in members)
+        lines = [
+            f"# Model card: {card['name']}",
+            "",
+            f"A seed ensemble of {len(members)} {card['agent']} policies trained with the `{card['preset']}` preset of "
+            f"`{card['config']['name']}` (seeds {seeds}): at every decision it averages their log-probabilities "
+            "and each keeps its own recurrent state (`avgen_policy.ensemble`).",
+            "",
+            f"- all members together: {sum(m['provenance']['decisions'] for m in members):,} decisions, "
+            f"training wall times adding up to {sum(m['provenance']['wall_time_s'] for m in members) / 60:.1f} min "
+            "(each member's below)",
+        ]
+        for i, m in enumerate(members):
+            p = m["provenance"]
+            lines += ["", f"## Member {i}: seed {p['seed']}, git {p['git'] or '(unknown)'}", ""]
+            lines += member_lines(m, card["training_machine"])
+            if m.get("curves"):
+                lines.append(f"- learning curves against decisions and wall time: `{m['curves']}`")
+        lines += ["", "## Evaluation of the ensemble", ""]
+    else:
+        p = card["provenance"]
+        lines = [
+            f"# Model card: {card['name']}",
+            "",
+            f"{card['agent']} trained with the `{card['preset']}` preset of `{card['config']['name']}`, seed "
+            f"{p['seed']}, on this repository at git {p['git'] or '(unknown)'}.",
+            "",
+            *member_lines(card, card["training_machine"]),
+            "",
+        ]
+    lines += [
+        "| split | episodes | SR % | SPL % | SNA % | distance to goal m |",
+        "|---|---|---|---|---|---|",
+    ]
+    for split, m in card["evaluation"].items():
+        pct = " | ".join(format_interval(m[key], 100.0) for key in ("sr", "spl", "sna"))
+        metres = format_interval(m["distance_to_goal"], 1.0, 2)
+        lines.append(f"| {split} | {m['episodes']} | {pct} | {metres} |")
+    lines += ["", "95 % intervals: Wilson for SR, bootstrap for the others."]
+    if card.get("evaluated_at"):
+        lines[-1] += f" Evaluated {card['evaluated_at']} on {card['evaluation_machine']}."
+    if card.get("departures"):
+        lines += ["", "Departures from the thesis (the config's `paper` preset -> this model):", ""]
+        lines += [f"- `{d}`" for d in card["departures"]]
+    lines += ["", PRESETS_POINTER]
+    if card.get("curves"):
+        lines += ["", f"Learning curves against decisions and wall time: `{card['curves']}`."]
+    lines += ["", "Reproduce:", "", "```bash"]
+    lines += card["commands"] + ["```", ""]
+    return "\n".join(lines)
+
+
+def member_lines(card: dict, training_machine: str) -> list[str]:
+    """The lines of one trained policy: its training, checkpoint, validation, plateau and recipe."""
     p, cfg = card["provenance"], card["config"]
-    lines = [
-        f"# Model card: {card['name']}",
-        "",
-        f"{card['agent']} trained with the `{card['preset']}` preset of `{cfg['name']}`, seed {p['seed']}, "
-        f"on this repository at git {p['git'] or '(unknown)'}.",
-        "",
+    return [
         f"- training: {p['update']} updates ({imitated(cfg, p['update'])} of them imitation), {p['decisions']:,} "
         f"decisions, {p['episodes']:,} episodes"
         + (f" (of {p.get('episodes_of', 'process 0')})" if p.get("processes", 1) > 1 else "")
         + ", "
-        f"{p['wall_time_s'] / 60:.1f} min wall ({card['training_machine']})",
+        f"{p['wall_time_s'] / 60:.1f} min wall ({training_machine})",
         f"- checkpoint: update {p['update']} of `{p['source']}` ("
         + (p.get("selected_by") or f"best SPL on val_unheard: {p['best_val_spl']:.3f}")
         + ")"
@@ -244,26 +302,7 @@ def markdown(card: dict) -> str:
         f"clip {cfg['ppo']['clip']:g} (linear decay over {cfg['ppo']['updates']} updates"
         f"{', floor ' + format(cfg['ppo'].get('lr_floor', 0.0), 'g') if cfg['ppo'].get('lr_floor') else ''}), entropy "
         f"{cfg['ppo']['entropy_coef']:g}, GAE gamma {cfg['ppo']['gamma']:g} and lambda {cfg['ppo']['gae_lambda']:g}",
-        "",
-        "| split | episodes | SR % | SPL % | SNA % | distance to goal m |",
-        "|---|---|---|---|---|---|",
     ]
-    for split, m in card["evaluation"].items():
-        pct = " | ".join(format_interval(m[key], 100.0) for key in ("sr", "spl", "sna"))
-        metres = format_interval(m["distance_to_goal"], 1.0, 2)
-        lines.append(f"| {split} | {m['episodes']} | {pct} | {metres} |")
-    lines += ["", "95 % intervals: Wilson for SR, bootstrap for the others."]
-    if card.get("evaluated_at"):
-        lines[-1] += f" Evaluated {card['evaluated_at']} on {card['evaluation_machine']}."
-    if card.get("departures"):
-        lines += ["", "Departures from the thesis (the config's `paper` preset -> this model):", ""]
-        lines += [f"- `{d}`" for d in card["departures"]]
-    lines += ["", PRESETS_POINTER]
-    if card.get("curves"):
-        lines += ["", f"Learning curves against decisions and wall time: `{card['curves']}`."]
-    lines += ["", "Reproduce:", "", "```bash"]
-    lines += card["commands"] + ["```", ""]
-    return "\n".join(lines)
 
 
 def draw_curves(run: Path, out: Path, upto: int | None = None) -> str | None:
@@ -284,7 +323,12 @@ def main(argv: list[str] | None = None) -> int:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--run", type=Path, help="training run folder (holds best.pt / last.pt)")
+    p.add_argument(
+        "--run",
+        type=Path,
+        action="append",
+        help="training run folder (holds best.pt / last.pt); repeat it to ship a seed ensemble of the runs",
+    )
     p.add_argument("--name", help="model name, e.g. av_gen")
     p.add_argument(
         "--reevaluate",
@@ -296,16 +340,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--nproc", type=int, default=1, help="evaluation processes")
     p.add_argument(
         "--checkpoint",
-        default="best",
+        action="append",
         metavar="best|last|FILE",
         help="ship best.pt (best on val_unheard; the default, last.pt when there is none), last.pt, or a "
-        "checkpoint file taken during the run (its card's logs and curves then end at its update)",
+        "checkpoint file taken during the run (its card's logs and curves then end at its update); one per --run, "
+        "or one for all",
     )
     p.add_argument(
         "--selected-by",
+        action="append",
         metavar="TEXT",
         help="how the checkpoint was chosen, for the card (e.g. 'best SR on the first 200 val_unheard episodes "
-        "among copies every 25 updates'); needed with a checkpoint FILE",
+        "among copies every 25 updates'); needed with a checkpoint FILE; one per --run, or one for all",
     )
     p.add_argument("--out", type=Path, default=SOURCE_MODELS, help=f"model folder (default {SOURCE_MODELS})")
     args = p.parse_args(argv)
@@ -313,54 +359,113 @@ def main(argv: list[str] | None = None) -> int:
         if args.run or args.name:
             raise AvgenError("--reevaluate takes the shipped model's name alone (no --run or --name)")
         return reevaluate(args.reevaluate, args.out, args.episodes, args.nproc)
-    if args.run is None or args.name is None:
+    if not args.run or args.name is None:
         raise AvgenError("ship_model needs --run and --name (or --reevaluate NAME)")
     if not args.name.isidentifier():
         raise AvgenError(f"--name must be a plain identifier such as av_gen, got {args.name!r}")
-    source = pick_checkpoint(args.run, args.checkpoint)
-    chosen = args.checkpoint not in ("best", "last")
-    if chosen and not (args.selected_by or "").strip():
-        raise AvgenError("a checkpoint FILE needs --selected-by: the card must say how it was chosen")
-    data, config = checkpoint.load(source)
-    payload = shipped_payload(data, source)
-    if args.selected_by:
-        payload["provenance"]["selected_by"] = args.selected_by.strip()
-    upto = payload["provenance"]["update"] if chosen else None
-    rows = all_rows(args.run / "train.csv", upto)
+    runs, specs, reasons = args.run, args.checkpoint or ["best"], args.selected_by or []
+    if len(specs) == 1 and len(runs) > 1:
+        specs = specs * len(runs)
+    if len(specs) != len(runs):
+        raise AvgenError(f"{len(runs)} --run but {len(specs)} --checkpoint: give one per run, or one for all")
+    if len(reasons) == 1:
+        reasons = reasons * len(runs)
+    if reasons and len(reasons) != len(runs):
+        raise AvgenError(f"{len(runs)} --run but {len(reasons)} --selected-by: give one per run, or one for all")
+    reasons = [r.strip() for r in reasons] or [""] * len(runs)
+    for spec, reason in zip(specs, reasons, strict=True):
+        if spec not in ("best", "last") and not reason:
+            raise AvgenError("a checkpoint FILE needs --selected-by: the card must say how it was chosen")
+    ensemble = len(runs) > 1
     args.out.mkdir(parents=True, exist_ok=True)
-    model_path = checkpoint.save(args.out / f"{args.name}.pt", payload)
+    members, payloads, configs = [], [], []
+    for i, (run, spec, reason) in enumerate(zip(runs, specs, reasons, strict=True)):
+        png = args.out / (f"{args.name}_m{i}_learning_curves.png" if ensemble else f"{args.name}_learning_curves.png")
+        fields, payload, config = member_card(run, spec, reason, png)
+        members.append(fields)
+        payloads.append(payload)
+        configs.append(config)
+    if ensemble:
+        try:
+            shipped = checkpoint.ensemble_payload(payloads, [m["provenance"]["source"] for m in members])
+        except checkpoint.CheckpointError as exc:
+            raise AvgenError(str(exc)) from None
+        shipped["members"] = [p["provenance"] for p in payloads]
+    else:
+        shipped = payloads[0]
+    config = configs[0]
+    model_path = checkpoint.save(args.out / f"{args.name}.pt", shipped)
     evaluation = evaluate_splits(model_path, args.episodes, args.nproc)
-    preset = "cpu" if config.model.hidden <= 128 else "paper"
+    preset = preset_of(config)
+    ship_command = (
+        f"ros2 run avgen_policy ship_model --name {args.name} --episodes {args.episodes}"
+        + "".join(
+            f" --run {run}" + (f" --checkpoint {spec}" if spec != "best" else "")
+            for run, spec in zip(runs, specs, strict=True)
+        )
+        + "".join(f" --selected-by {shlex.quote(r)}" for r in dict.fromkeys(r for r in reasons if r))
+    )
     card = {
         "name": args.name,
         "agent": config.agent,
         "preset": preset,
         "file": model_path.name,
-        "provenance": payload["provenance"],
         "training_machine": f"{machine.cpu_model()}, {os.cpu_count()} cores, no GPU (the machine that shipped it)",
-        "curves": draw_curves(args.run, args.out / f"{args.name}_learning_curves.png", upto),
-        "logs_upto": upto,
-        "last_train_row": rows[-1] if rows else {},
-        "last_val_row": (all_rows(args.run / "val.csv", upto) or [{}])[-1],
-        "validation": all_rows(args.run / "val.csv", upto),
-        "plateau": run_plateau(args.run, upto, plateau_key(to_dict(config), last_update(rows))),
-        "evaluation": evaluation,
-        "config": to_dict(config),
-        "departures": departures(config),
-        "commands": [
-            *train_commands(args.run, config.name, preset, payload["provenance"]["seed"]),
-            f"ros2 run avgen_policy ship_model --run {args.run} --name {args.name} --episodes {args.episodes}"
-            + (f" --checkpoint {args.checkpoint}" if args.checkpoint != "best" else "")
-            + (f" --selected-by {shlex.quote(args.selected_by)}" if args.selected_by else ""),
-            *evaluate_commands(args.name, args.episodes),
-        ],
-        "shipped_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
+    if ensemble:
+        card["members"] = [{k: v for k, v in m.items() if k != "train_commands"} for m in members]
+        card["config"] = to_dict(config)
+        card["departures"] = departures(config)
+    else:
+        card.update({k: v for k, v in members[0].items() if k not in ("train_commands", "run")})
+    card.update(
+        {
+            "evaluation": evaluation,
+            "commands": [
+                *(c for m in members for c in m["train_commands"]),
+                ship_command,
+                *evaluate_commands(args.name, args.episodes),
+            ],
+            "shipped_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
+    )
     (args.out / f"{args.name}.json").write_text(json.dumps(card, indent=1) + "\n")
     (args.out / f"{args.name}.md").write_text(markdown(card))
     print(markdown(card))
     print(f"wrote {model_path}, {args.out / f'{args.name}.json'}, {args.out / f'{args.name}.md'}")
     return 0
+
+
+def preset_of(config) -> str:
+    return "cpu" if config.model.hidden <= 128 else "paper"
+
+
+def member_card(run: Path, spec: str, selected_by: str, png: Path) -> tuple[dict, dict, object]:
+    """(the card's fields of one trained policy, its shipped payload, its config)."""
+    source = pick_checkpoint(run, spec)
+    chosen = spec not in ("best", "last")
+    data, config = checkpoint.load(source)
+    if checkpoint.is_ensemble(data):
+        raise AvgenError(f"{source}: already an ensemble; ship from its members' runs instead")
+    payload = shipped_payload(data, source)
+    if selected_by:
+        payload["provenance"]["selected_by"] = selected_by
+    upto = payload["provenance"]["update"] if chosen else None
+    rows = all_rows(run / "train.csv", upto)
+    fields = {
+        "run": str(run),
+        "provenance": payload["provenance"],
+        "curves": draw_curves(run, png, upto),
+        "logs_upto": upto,
+        "last_train_row": rows[-1] if rows else {},
+        "last_val_row": (all_rows(run / "val.csv", upto) or [{}])[-1],
+        "validation": all_rows(run / "val.csv", upto),
+        "plateau": run_plateau(run, upto, plateau_key(to_dict(config), last_update(rows))),
+        "config": to_dict(config),
+        "departures": departures(config),
+        "train_commands": train_commands(run, config.name, preset_of(config), payload["provenance"]["seed"]),
+    }
+    return fields, payload, config
 
 
 def evaluate_splits(model_path: Path, episodes: int, nproc: int) -> dict:

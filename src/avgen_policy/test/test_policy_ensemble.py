@@ -1,0 +1,135 @@
+"""Seed ensembles (avgen_policy.ensemble): what they compute, how they are stored and loaded, and
+that every tool that acts with a checkpoint acts with one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from avgen_policy import checkpoint
+from avgen_policy.agent import Agent
+from avgen_policy.builders import build_policy
+from avgen_policy.config import load_config
+from avgen_policy.ensemble import PolicyEnsemble
+from avgen_policy.evaluation import evaluate
+from avgen_policy.networks import MASKED, NUM_WAYPOINTS, STOP_INDEX
+from avgen_sim.episodes import load_split
+
+
+def _obs(batch: int, cfg, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    f, t = cfg.model.spectrogram_shape
+    size, crop = cfg.model.map_size, cfg.model.acoustic_crop
+    navigable = torch.rand(batch, NUM_WAYPOINTS, generator=g) > 0.6
+    navigable[:, STOP_INDEX] = True
+    return {
+        "spectrogram": torch.rand(batch, f, t, 2, generator=g),
+        "occupancy": (torch.rand(batch, 2, size, size, generator=g) > 0.5).float(),
+        "acoustic": torch.rand(batch, crop, crop, generator=g) * 1e-3,
+        "navigable": navigable,
+    }
+
+
+def _policies(cfg, seeds):
+    out = []
+    for s in seeds:
+        torch.manual_seed(s)
+        out.append(build_policy(cfg).eval())
+    return out
+
+
+def _save(tmp_path, name, policy, cfg):
+    return checkpoint.save(tmp_path / name, checkpoint.model_payload(policy, cfg))
+
+
+def test_ensemble_averages_log_probabilities_and_keeps_each_members_state() -> None:
+    cfg = load_config("av_wan", "cpu")
+    a, b = _policies(cfg, (0, 1))
+    ens = PolicyEnsemble([a, b])
+    obs, masks = _obs(3, cfg), torch.zeros(3)
+    state = ens.initial_state(3)
+    assert state.shape == (1, 3, 2 * cfg.model.hidden)
+    with torch.no_grad():
+        logp, value, new_state, _ = ens(obs, state, masks)
+        la, va, sa, _ = a(obs, a.initial_state(3), masks)
+        lb, vb, sb, _ = b(obs, b.initial_state(3), masks)
+    expected = (torch.log_softmax(la, -1) + torch.log_softmax(lb, -1)) / 2
+    assert torch.allclose(logp, expected) and torch.allclose(value, (va + vb) / 2)
+    assert torch.equal(new_state, torch.cat([sa, sb], -1))  # each member's own GRU state, side by side
+    # a masked waypoint stays out of reach: the agent never picks one
+    blocked = ~obs["navigable"]
+    assert (logp[blocked] < MASKED / 4).all()
+    actions = Agent(ens, 3, deterministic=True).act({k: v.numpy() for k, v in obs.items()})[0]
+    assert obs["navigable"][torch.arange(3), torch.as_tensor(actions)].all()
+    # two copies of one policy act exactly as that policy
+    twin = PolicyEnsemble([a, a])
+    with torch.no_grad():
+        assert torch.allclose(twin(obs, twin.initial_state(3), masks)[0], torch.log_softmax(la, -1), atol=1e-6)
+
+
+def test_members_of_different_kinds_are_refused() -> None:
+    wan = build_policy(load_config("av_wan", "cpu"))
+    nav = build_policy(load_config("av_nav", "cpu"))
+    with pytest.raises(ValueError, match="member 1 is an av_nav policy"):
+        PolicyEnsemble([wan, nav])
+    with pytest.raises(ValueError, match="at least 2 members"):
+        PolicyEnsemble([wan])
+
+
+def test_an_ensemble_file_round_trips_and_its_members_come_back(tmp_path) -> None:
+    cfg = load_config("av_gen", "cpu")
+    other = load_config("av_gen", "cpu", {"train": {"seed": 1}, "model": {"goal_head": True}})  # a member may differ
+    a, b = _policies(cfg, (0,))[0], _policies(other, (1,))[0]
+    paths = [_save(tmp_path, "a.pt", a, cfg), _save(tmp_path, "b.pt", b, other)]
+    members = [checkpoint.load(p)[0] for p in paths]
+    path = checkpoint.save(tmp_path / "ens.pt", checkpoint.ensemble_payload(members, paths))
+    torch.load(path, weights_only=True)  # still data only
+    policy, config, data = checkpoint.load_policy(path, expect_agent="av_gen")
+    assert isinstance(policy, PolicyEnsemble) and config == cfg and checkpoint.is_ensemble(data)
+    obs, masks = _obs(2, cfg, seed=3), torch.ones(2)
+    with torch.no_grad():
+        got = policy(obs, policy.initial_state(2), masks)[0]
+        want = (torch.log_softmax(a(obs, a.initial_state(2), masks)[0], -1)
+                + torch.log_softmax(b(obs, b.initial_state(2), masks)[0], -1)) / 2  # fmt: skip
+    assert torch.allclose(got, want)
+    one, one_cfg = checkpoint.member(data, 1, path)
+    assert one_cfg == other and one_cfg.model.goal_head
+    for k, v in b.state_dict().items():
+        assert torch.equal(one["model"][k], v)
+    with pytest.raises(checkpoint.CheckpointError, match="has no member 2"):
+        checkpoint.member(data, 2, path)
+    with pytest.raises(checkpoint.CheckpointError, match="already an ensemble"):
+        checkpoint.ensemble_payload([data, members[0]], [path, paths[0]])
+
+
+def test_members_that_see_different_observations_are_a_clear_error(tmp_path) -> None:
+    cfg = load_config("av_wan", "cpu")
+    wide = load_config("av_wan", "cpu", {"env": {"map_crop": 128, "map_pool": 2}})
+    paths = [_save(tmp_path, "a.pt", build_policy(cfg), cfg), _save(tmp_path, "w.pt", build_policy(wide), wide)]
+    members = [checkpoint.load(p)[0] for p in paths]
+    with pytest.raises(checkpoint.CheckpointError, match=r"env\.map_crop = 128 where member 0 has 192"):
+        checkpoint.ensemble_payload(members, paths)
+    nav = load_config("av_nav", "cpu")
+    members[1] = checkpoint.load(_save(tmp_path, "n.pt", build_policy(nav), nav))[0]
+    with pytest.raises(checkpoint.CheckpointError, match="one agent kind"):
+        checkpoint.ensemble_payload(members, paths)
+    # a damaged member list in a file: refused on loading, with the file's name
+    good = checkpoint.ensemble_payload([checkpoint.load(paths[0])[0]] * 2, [paths[0]] * 2)
+    bad = checkpoint.save(tmp_path / "bad.pt", {**good, "member_configs": good["member_configs"][:1]})
+    with pytest.raises(checkpoint.CheckpointError, match=r"bad\.pt: an ensemble needs a list of at least 2"):
+        checkpoint.load_policy(bad)
+
+
+def test_evaluate_runs_an_ensemble_file_and_a_twin_ensemble_matches_its_member(tmp_path) -> None:
+    cfg = load_config("av_wan", "cpu", {"env": {"max_steps": 40}})  # short episodes: a fast test
+    (policy,) = _policies(cfg, (4,))
+    single = _save(tmp_path, "one.pt", policy, cfg)
+    data = checkpoint.load(single)[0]
+    twin = checkpoint.save(tmp_path / "twin.pt", checkpoint.ensemble_payload([data, data], [single, single]))
+    episodes = load_split("val_unheard")[:3]
+    rows_one, _, kind = evaluate(str(single), episodes, num_envs=3, progress=False)
+    rows_twin, _, kind_twin = evaluate(str(twin), episodes, num_envs=3, progress=False)
+    assert kind == kind_twin == "av_wan"
+    assert [r["success"] for r in rows_twin] == [r["success"] for r in rows_one]
+    assert np.allclose([r["spl"] for r in rows_twin], [r["spl"] for r in rows_one])
