@@ -133,3 +133,21 @@ def test_evaluate_runs_an_ensemble_file_and_a_twin_ensemble_matches_its_member(t
     assert kind == kind_twin == "av_wan"
     assert [r["success"] for r in rows_twin] == [r["success"] for r in rows_one]
     assert np.allclose([r["spl"] for r in rows_twin], [r["spl"] for r in rows_one])
+
+
+def test_evaluate_tool_takes_several_checkpoints_as_one_ensemble(tmp_path, capsys) -> None:
+    import json
+
+    from avgen_policy.tools import evaluate as evaluate_tool
+
+    cfg = load_config("av_wan", "cpu", {"env": {"max_steps": 40}})
+    a, b = _policies(cfg, (5, 6))
+    paths = [str(_save(tmp_path, "a.pt", a, cfg)), str(_save(tmp_path, "b.pt", b, cfg))]
+    out = tmp_path / "e.json"
+    argv = ["--split", "val_unheard", "--episodes", "2", "--envs", "2", "--json", str(out)]
+    assert evaluate_tool.main(["--checkpoint", paths[0], "--checkpoint", paths[1], *argv]) == 0
+    result = json.loads(out.read_text())
+    assert result["agent"] == "av_wan (ensemble of a, b)" and len(result["rows"]) == 2
+    assert "| av_wan (ensemble of a, b) | val_unheard | 2 |" in capsys.readouterr().out
+    assert evaluate_tool.main(["--checkpoint", "random", "--checkpoint", paths[0], *argv]) == 1
+    assert "an ensemble takes checkpoints, not the reference agents" in capsys.readouterr().err

@@ -9,25 +9,29 @@ Examples:
   ros2 run avgen_policy evaluate --checkpoint runs/av_wan_goal/best.pt --goal-greedy --split val_unheard --episodes 100
   ros2 run avgen_policy evaluate --checkpoint av_gen --sounds ~/my_sounds --split test_unheard --json mine.json
   ros2 run avgen_policy evaluate --checkpoint av_gen --scene ~/maps/office.yaml --episodes 50 --json office.json
+  ros2 run avgen_policy evaluate --checkpoint runs/s0/last.pt --checkpoint runs/s1/last.pt --split val_unheard
 
 --checkpoint is a checkpoint file, a shipped model (av_nav, av_wan, av_gen) or a reference agent
 (random; oracle, the shortest path action by action; waypoint_oracle, AV-WaN's maps and planner
 driven by the geodesic waypoint oracle; goal_greedy, the same pipeline walking to the waypoint
 nearest the true goal in a straight line). --goal-greedy makes a checkpoint with a goal head
 (model.goal_head) walk toward where its head says the sound is, instead of following its actor:
-how well it localises the sound. Prints a Markdown table; --json writes the summary and per-episode rows (and a
-.md table beside it); --pictures K draws the trajectories of the first K episodes.
+how well it localises the sound. Several --checkpoint files act as one seed ensemble (their
+log-probabilities averaged, as ship_model ships several --run). Prints a Markdown table; --json
+writes the summary and per-episode rows (and a .md table beside it); --pictures K draws the
+trajectories of the first K episodes.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 import time
 from multiprocessing import get_context
 from pathlib import Path
 
-from avgen_policy.checkpoint import load_policy
+from avgen_policy.checkpoint import ensemble_payload, load, load_policy, resolve_model, save
 from avgen_policy.devices import resolve_device
 from avgen_policy.evaluation import REFERENCE_AGENTS, draw_trajectories, evaluate, markdown_table, report, with_sounds
 from avgen_sim import kernels, machine, sounds
@@ -59,7 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--checkpoint",
         required=True,
-        help="checkpoint file, shipped model name, random, oracle, waypoint_oracle or goal_greedy",
+        action="append",
+        help="checkpoint file, shipped model name, random, oracle, waypoint_oracle or goal_greedy; repeat it "
+        "to evaluate a seed ensemble of checkpoints",
     )
     p.add_argument(
         "--goal-greedy",
@@ -84,8 +90,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     resolve_device(args.device)  # a device this machine lacks: one line, before any work
+    if len(args.checkpoint) == 1:
+        return _evaluate(args, args.checkpoint[0], None)
+    if any(spec in REFERENCE_AGENTS for spec in args.checkpoint):
+        raise AvgenError(f"an ensemble takes checkpoints, not the reference agents {', '.join(REFERENCE_AGENTS)}")
+    with tempfile.TemporaryDirectory(prefix="avgen-ensemble-") as tmp:
+        datas = [load(spec)[0] for spec in args.checkpoint]
+        paths = [resolve_model(spec) for spec in args.checkpoint]
+        path = save(Path(tmp) / "ensemble.pt", ensemble_payload(datas, paths))
+        label = f"ensemble of {', '.join(Path(spec).stem for spec in args.checkpoint)}"
+        return _evaluate(args, str(path), label)
 
-    agent = args.checkpoint
+
+def _evaluate(args: argparse.Namespace, agent: str, label: str | None) -> int:
     config = None
     if agent not in REFERENCE_AGENTS:
         _, config, _ = load_policy(agent)  # fail early and clearly on a bad checkpoint
@@ -133,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         trajectories.update(traj)
     rows = [rows_by_id[e.episode_id] for e in episodes]
     kind = config.agent if config is not None else agent
-    name = agent if agent in REFERENCE_AGENTS else f"{kind} ({Path(agent).stem})"
+    name = agent if agent in REFERENCE_AGENTS else f"{kind} ({label or Path(agent).stem})"
     if args.goal_greedy:
         name += ", goal-greedy"
     result = report(rows, name, split_label)
@@ -159,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
                 library,
                 out.with_suffix("").parent / "pictures",
                 [e.episode_id for e in episodes[: args.pictures]],
-                Path(agent).stem,
+                label or Path(agent).stem,
             )
             for path in drawn:
                 print(path)
