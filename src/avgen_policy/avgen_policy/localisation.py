@@ -9,7 +9,9 @@ measures the direct-to-rest energy ratio of each BRIR (the first arrival's 5 ms 
 everything else), the physical reason a direction is hard to hear out of sight.
 
 Used to decide whether a measured HRTF (a SOFA file such as Debian libmysofa's MIT KEMAR) helps
-the agents: same poses, same sounds, two heads.
+the agents: same poses, same sounds, two heads; and whether the interaural phase, which the
+magnitude spectrogram drops, would (``FEATURES``: the same encoder on the magnitudes, on the
+interaural coherence of :func:`avgen_sim.features.interaural_coherence`, or on both).
 """
 
 from __future__ import annotations
@@ -26,10 +28,11 @@ from avgen_sim import sounds
 from avgen_sim.acoustics import AcousticConfig
 from avgen_sim.audio import AudioRenderer
 from avgen_sim.episodes import Episode, ResolvedEpisode, scene_ids
-from avgen_sim.features import spectrogram
+from avgen_sim.features import interaural_coherence, spectrogram
 from avgen_sim.world import SceneLibrary
 
 DIRECT_WINDOW_S = 0.005  # the first arrival's share: 1 ms before to 5 ms after it
+FEATURES = ("magnitude", "phase", "magnitude+phase")
 
 
 @dataclass
@@ -38,6 +41,18 @@ class Samples:
     bearing: np.ndarray  # (N,) egocentric bearing of the first arrival [rad], REP-103 (left positive)
     line_of_sight: np.ndarray  # (N,) bool
     drr_db: np.ndarray  # (N,) direct-to-rest energy ratio of the BRIR [dB]
+    phase: np.ndarray | None = None  # (N, 65, 26, 2) interaural coherence (real, imaginary)
+
+    def inputs(self, features: str = "magnitude") -> torch.Tensor:
+        """(N, C, F, T) encoder input: the agent's magnitudes, the interaural coherence, or both."""
+        if features not in FEATURES:
+            raise ValueError(f"features must be one of {FEATURES}, not {features!r}")
+        parts = [self.features] if features != "phase" else []
+        if features != "magnitude":
+            if self.phase is None:
+                raise ValueError("these samples were rendered without the interaural coherence")
+            parts.append(self.phase)
+        return torch.as_tensor(np.concatenate(parts, axis=-1)).permute(0, 3, 1, 2)
 
 
 def render_samples(
@@ -55,7 +70,7 @@ def render_samples(
     library = SceneLibrary()
     audio = AudioRenderer(config=AcousticConfig(sofa_path=sofa_path), brir_cache=64, audio_cache=64)
     homes, sound_ids = scene_ids(scene_split), sounds.split_ids(sound_split)
-    feats, bearings, los, drr = [], [], [], []
+    feats, phases, bearings, los, drr = [], [], [], [], []
     window = int(round(DIRECT_WINDOW_S * audio.sample_rate))
     while len(feats) < count:
         entry = library.get(homes[int(rng.integers(len(homes)))])
@@ -80,21 +95,23 @@ def render_samples(
             early = (brir[:, direct] ** 2).sum()
             target = arrivals.portal if arrivals.portal is not None else source
             v = np.asarray(target, dtype=np.float64) - listener
-            feats.append(spectrogram(audio.heard(0, listener, yaw, 0)))
+            heard = audio.heard(0, listener, yaw, 0)
+            feats.append(spectrogram(heard))
+            phases.append(interaural_coherence(heard))
             bearings.append(float(np.angle(np.exp(1j * (np.arctan2(v[1], v[0]) - yaw)))))
             los.append(arrivals.portal is None)
             drr.append(10 * np.log10(early / max(energy - early, 1e-30)))
             if progress is not None:
                 progress.update(1)
-    return Samples(np.stack(feats), np.array(bearings), np.array(los), np.array(drr))
+    return Samples(np.stack(feats), np.array(bearings), np.array(los), np.array(drr), np.stack(phases))
 
 
-def train_bearing(train: Samples, epochs: int, seed: int, hidden: int = 128) -> nn.Module:
+def train_bearing(train: Samples, epochs: int, seed: int, hidden: int = 128, features: str = "magnitude") -> nn.Module:
     """The agents' audio encoder (cpu preset width) + a linear (cos, sin) head, fitted by MSE."""
     torch.manual_seed(seed)
-    encoder = audio_encoder(ModelConfig(hidden=hidden))
+    x = train.inputs(features)
+    encoder = audio_encoder(ModelConfig(hidden=hidden), in_channels=x.shape[1])
     net = nn.Sequential(encoder, nn.Linear(hidden, 2))
-    x = torch.as_tensor(train.features).permute(0, 3, 1, 2)
     y = torch.as_tensor(np.stack([np.cos(train.bearing), np.sin(train.bearing)], 1), dtype=torch.float32)
     opt = torch.optim.Adam(net.parameters(), 1e-3)
     gen = torch.Generator().manual_seed(seed)
@@ -137,7 +154,7 @@ def summarise(predicted: np.ndarray, val: Samples, seed: int) -> dict:
     return out
 
 
-def predict(net: nn.Module, samples: Samples) -> np.ndarray:
+def predict(net: nn.Module, samples: Samples, features: str = "magnitude") -> np.ndarray:
     with torch.no_grad():
-        out = net(torch.as_tensor(samples.features).permute(0, 3, 1, 2)).numpy()
+        out = net(samples.inputs(features)).numpy()
     return np.arctan2(out[:, 1], out[:, 0])

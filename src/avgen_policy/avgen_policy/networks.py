@@ -58,9 +58,9 @@ class ConvEncoder(nn.Module):
         return self.fc(self.cnn(x))
 
 
-def audio_encoder(cfg: ModelConfig) -> ConvEncoder:
+def audio_encoder(cfg: ModelConfig, in_channels: int = 2) -> ConvEncoder:
     c1, c2, c3 = cfg.audio_channels
-    return ConvEncoder(2, cfg.spectrogram_shape, [(c1, 5, 2), (c2, 3, 2), (c3, 3, 1)], cfg.hidden)
+    return ConvEncoder(in_channels, cfg.spectrogram_shape, [(c1, 5, 2), (c2, 3, 2), (c3, 3, 1)], cfg.hidden)
 
 
 def prepare_depth(depth: torch.Tensor, max_depth: float) -> torch.Tensor:

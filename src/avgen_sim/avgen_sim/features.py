@@ -3,6 +3,9 @@
 - :func:`spectrogram`: |STFT| (n_fft 512, hop 160, window 400 Hann, centred, zero padded) per
   ear, mean-pooled over 4 x 4 blocks (zero padded at the edges, as skimage's block_reduce),
   log1p -> (65, 26, 2) for 1 s at 16 kHz, (65, 69, 2) at 44.1 kHz (SoundSpaces / AV-WaN).
+- :func:`interaural_coherence`: the interaural phase the magnitudes drop, as the real and imaginary
+  parts of the left-right cross-spectrum over the same 4 x 4 blocks, normalised by the ears'
+  energies -> (65, frames/4, 2) in [-1, 1]; not an agent input (the localisation probe measures it).
 - :func:`intensity`: AV-WaN's acoustic-map value: mean square over 150 samples of both ears,
   starting at the first sample whose magnitude exceeds 10 % of the peak.
 """
@@ -31,14 +34,19 @@ def _window() -> np.ndarray:
     return w
 
 
-def stft_magnitude(audio: np.ndarray) -> np.ndarray:
-    """|STFT| of (..., samples) -> (..., 257, frames), centred frames with zero padding."""
+def stft(audio: np.ndarray) -> np.ndarray:
+    """Complex STFT of (..., samples) -> (..., 257, frames), centred frames with zero padding."""
     audio = np.asarray(audio, dtype=np.float64)
     pad = N_FFT // 2
     padded = np.zeros((*audio.shape[:-1], audio.shape[-1] + 2 * pad))
     padded[..., pad:-pad] = audio
     frames = sliding_window_view(padded, N_FFT, axis=-1)[..., ::HOP, :]  # a view: no copy
-    return np.abs(scipy.fft.rfft(frames * _window(), axis=-1)).swapaxes(-1, -2)
+    return scipy.fft.rfft(frames * _window(), axis=-1).swapaxes(-1, -2)
+
+
+def stft_magnitude(audio: np.ndarray) -> np.ndarray:
+    """|STFT| of (..., samples) -> (..., 257, frames)."""
+    return np.abs(stft(audio))
 
 
 def block_mean(x: np.ndarray, block: int = POOL) -> np.ndarray:
@@ -57,6 +65,21 @@ def spectrogram(audio: np.ndarray) -> np.ndarray:
         raise ValueError(f"binaural audio must have 2 channels on axis -2, got shape {audio.shape}")
     pooled = np.log1p(block_mean(stft_magnitude(audio)))
     return np.moveaxis(pooled, -3, -1).astype(np.float32)
+
+
+def interaural_coherence(audio: np.ndarray) -> np.ndarray:
+    """(2, samples) binaural audio (or (B, 2, samples)) -> (65, frames/4, 2) float32: the complex
+    coherence of the ears per block, whose angle is the interaural phase difference and whose
+    magnitude says how consistent it is (1 for a single plane wave, near 0 in a diffuse field)."""
+    audio = np.asarray(audio)
+    if audio.shape[-2] != 2:
+        raise ValueError(f"binaural audio must have 2 channels on axis -2, got shape {audio.shape}")
+    spec = stft(audio)
+    left, right = spec[..., 0, :, :], spec[..., 1, :, :]
+    cross = block_mean(left * np.conj(right))
+    energy = np.sqrt(block_mean(np.abs(left) ** 2) * block_mean(np.abs(right) ** 2))
+    coherence = cross / np.maximum(energy, 1e-20)
+    return np.stack([coherence.real, coherence.imag], axis=-1).astype(np.float32)
 
 
 def intensity(audio: np.ndarray) -> float | np.ndarray:

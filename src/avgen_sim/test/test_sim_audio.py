@@ -16,7 +16,7 @@ from avgen_sim.audio import AudioRenderer, render, render_onset, render_steady
 from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import load_split
 from avgen_sim.errors import SoundError
-from avgen_sim.features import block_mean, intensity, spectrogram, stft_magnitude
+from avgen_sim.features import block_mean, intensity, interaural_coherence, spectrogram, stft_magnitude
 from avgen_sim.hrtf import SofaHRTF
 from avgen_sim.scene import WALL, Room, Scene
 from avgen_sim.world import SceneLibrary
@@ -71,6 +71,27 @@ def test_stft_matches_scipy_reference():
     n = min(ours.shape[1], ref.shape[1]) - 2  # scipy pads by 200, we by 256: interior frames agree
     assert ours.shape == (257, 101)
     assert np.allclose(ours[:, 1:n], ref[:, 1:n], rtol=1e-6, atol=1e-6)
+
+
+def test_interaural_coherence_reads_the_interaural_delay():
+    """A sound that reaches the left ear 8 samples (0.5 ms) earlier: coherence magnitude about 1 and
+    the phase of each block the delay's, 2 pi f tau; in a diffuse field (independent ears) about 0."""
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal(16000 + 8)
+    delayed = np.stack([x[8:], x[:-8]])  # the right ear hears 8 samples later
+    c = interaural_coherence(delayed)
+    assert c.shape == (65, 26, 2) and interaural_coherence(np.stack([delayed] * 3)).shape == (3, 65, 26, 2)
+    z = c[..., 0] + 1j * c[..., 1]
+    low = slice(1, 8)  # blocks of 4 bins up to 1 kHz, inner frames
+    assert np.all(np.abs(z[low, 2:-2]) > 0.8)
+    f = (np.arange(65) * 4 + 1.5) * FS / 512  # block-centre frequencies
+    expected = np.angle(np.exp(2j * np.pi * f[low, None] * 8 / FS))
+    assert np.allclose(np.angle(z[low, 2:-2]), expected, atol=0.15)
+    diffuse = interaural_coherence(rng.standard_normal((2, 16000)))
+    assert np.abs(diffuse[..., 0] + 1j * diffuse[..., 1])[:64, 2:-2].mean() < 0.4  # the last block is 1 bin
+    assert np.all(interaural_coherence(np.zeros((2, 16000))) == 0)  # silence: no phase, no NaN
+    with pytest.raises(ValueError, match="2 channels"):
+        interaural_coherence(np.zeros((3, 16000)))
 
 
 def test_block_mean_pads_partial_tiles_with_zeros_and_log1p():

@@ -4,12 +4,14 @@ Trains the agents' audio encoder to predict the egocentric bearing of the first 
 in line of sight, else the last portal) on the train homes with training sounds, and tests it on
 the val homes with unheard (val) sounds; prints the errors in and out of sight, a chance level
 (the same predictions shuffled), and the BRIRs' direct-to-rest energy ratios. Pass several heads
-to compare them on the same poses and sounds.
+to compare them on the same poses and sounds, and several --features to compare what the encoder
+sees: the agents' magnitude spectrogram, the interaural coherence (the phase it drops), or both.
 
 Examples:
   ros2 run avgen_policy localisation_probe
   ros2 run avgen_policy localisation_probe --head spherical \\
       --head /usr/share/libmysofa/MIT_KEMAR_normal_pinna.sofa --train 8000 --val 2000
+  ros2 run avgen_policy localisation_probe --features magnitude --features magnitude+phase --features phase
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from avgen_policy.localisation import predict, render_samples, summarise, train_bearing
+from avgen_policy.localisation import FEATURES, predict, render_samples, summarise, train_bearing
 from avgen_sim.cli import tool
 from avgen_sim.errors import AvgenError
 from avgen_sim.machine import describe
@@ -39,6 +41,12 @@ def main(argv: list[str] | None = None) -> int:
         "--head",
         action="append",
         help="'spherical' (the default head) or a SOFA file (repeatable; default: spherical)",
+    )
+    p.add_argument(
+        "--features",
+        action="append",
+        choices=FEATURES,
+        help="what the encoder sees (repeatable; default: magnitude, the agents' spectrogram)",
     )
     p.add_argument("--train", type=int, default=8000, help="training observations (default 8000)")
     p.add_argument("--val", type=int, default=2000, help="held-out observations (default 2000)")
@@ -59,9 +67,11 @@ def main(argv: list[str] | None = None) -> int:
         with tqdm(total=args.train + args.val, desc=f"render {Path(head).name}", unit="obs") as bar:
             train = render_samples("train", "train", args.train, args.seed, sofa, progress=bar)
             val = render_samples("val", "val", args.val, args.seed + 1, sofa, progress=bar)
-        net = train_bearing(train, args.epochs, args.seed)
-        results.append({"head": head, **summarise(predict(net, val), val, args.seed),
-                        "wall_s": round(time.monotonic() - start, 1)})  # fmt: skip
+        for features in args.features or ["magnitude"]:
+            net = train_bearing(train, args.epochs, args.seed, features=features)
+            results.append({"head": head, "features": features,
+                            **summarise(predict(net, val, features), val, args.seed),
+                            "wall_s": round(time.monotonic() - start, 1)})  # fmt: skip
     out = {
         "train": {"homes": "train", "sounds": "train", "observations": args.train},
         "val": {"homes": "val", "sounds": "val (unheard)", "observations": args.val},
