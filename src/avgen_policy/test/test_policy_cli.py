@@ -313,6 +313,13 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
     assert md == ship_model.markdown(card)
     assert "A seed ensemble of 2 av_wan policies" in md and "## Member 1: seed 1" in md
     assert "- all members together: 25,600 decisions" in md
+    assert "- config against member 0's: the same" in md
+    assert card["departures"][0] == "ensemble: 1 -> 2 policies (seeds 0, 1)"
+    from avgen_policy.tools.ship_model import config_differences
+
+    assert config_differences({"a": {"b": 1}, "train": {"seed": 0}}, {"a": {"b": 2}, "train": {"seed": 1}}) == [
+        "a.b: 1 -> 2"
+    ]
     shipped, _ = checkpoint.load(out / "ens.pt")
     assert checkpoint.is_ensemble(shipped) and [p["seed"] for p in shipped["members"]] == [0, 1]
 

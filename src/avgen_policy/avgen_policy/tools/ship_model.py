@@ -218,6 +218,9 @@ def markdown(card: dict) -> str:
             p = m["provenance"]
             lines += ["", f"## Member {i}: seed {p['seed']}, git {p['git'] or '(unknown)'}", ""]
             lines += member_lines(m, card["training_machine"])
+            if i:
+                diff = config_differences(members[0]["config"], m["config"])
+                lines.append("- config against member 0's: " + ("; ".join(f"`{d}`" for d in diff) or "the same"))
             if m.get("curves"):
                 lines.append(f"- learning curves against decisions and wall time: `{m['curves']}`")
         lines += ["", "## Evaluation of the ensemble", ""]
@@ -244,7 +247,13 @@ def markdown(card: dict) -> str:
     if card.get("evaluated_at"):
         lines[-1] += f" Evaluated {card['evaluated_at']} on {card['evaluation_machine']}."
     if card.get("departures"):
-        lines += ["", "Departures from the thesis (the config's `paper` preset -> this model):", ""]
+        lines += [
+            "",
+            "Departures from the thesis (the config's `paper` preset -> this model"
+            + (", member 0's config" if members else "")
+            + "):",
+            "",
+        ]
         lines += [f"- `{d}`" for d in card["departures"]]
     lines += ["", PRESETS_POINTER]
     if card.get("curves"):
@@ -252,6 +261,26 @@ def markdown(card: dict) -> str:
     lines += ["", "Reproduce:", "", "```bash"]
     lines += card["commands"] + ["```", ""]
     return "\n".join(lines)
+
+
+def config_differences(first: dict, other: dict) -> list[str]:
+    """``key: first's value -> other's`` for every setting but the run's bookkeeping (``train.*``)."""
+    a, b = flat_dict(first), flat_dict(other)
+    return [
+        f"{key}: {a.get(key)!r} -> {b.get(key)!r}"
+        for key in sorted(set(a) | set(b))
+        if a.get(key) != b.get(key) and not key.startswith("train.") and key != "name"
+    ]
+
+
+def flat_dict(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(flat_dict(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
 
 
 def member_lines(card: dict, training_machine: str) -> list[str]:
@@ -415,7 +444,8 @@ def main(argv: list[str] | None = None) -> int:
     if ensemble:
         card["members"] = [{k: v for k, v in m.items() if k != "train_commands"} for m in members]
         card["config"] = to_dict(config)
-        card["departures"] = departures(config)
+        seeds = ", ".join(str(m["provenance"]["seed"]) for m in members)
+        card["departures"] = [f"ensemble: 1 -> {len(members)} policies (seeds {seeds})", *departures(config)]
     else:
         card.update({k: v for k, v in members[0].items() if k not in ("train_commands", "run")})
     card.update(
