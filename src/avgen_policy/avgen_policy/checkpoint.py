@@ -180,6 +180,8 @@ def load(spec: str | Path, expect_agent: str | None = None) -> tuple[dict, Agent
     bad = next((k for k, v in model.items() if v.is_floating_point() and not torch.isfinite(v).all()), None)
     if bad is not None:
         raise CheckpointError(f"{path}: weight {bad} has NaN or Inf values (damaged or tampered)")
+    if is_ensemble(data):
+        member_configs(data, path)  # a damaged member list: one clear error here, not in policy_node
     return data, config
 
 
@@ -253,7 +255,11 @@ def member(data: dict, index: int, path: str | Path) -> tuple[dict, AgentConfig]
     prefix = f"members.{index}."
     weights = {k[len(prefix) :]: v for k, v in data["model"].items() if k.startswith(prefix)}
     out = {k: v for k, v in data.items() if k not in ("member_configs", "members")}
-    return {**out, "config": data["member_configs"][index], "model": weights}, configs[index]
+    member_data = {**out, "config": data["member_configs"][index], "model": weights}
+    provenance = (data.get("members") or [None] * len(configs))[index]
+    if provenance is not None:
+        member_data["provenance"] = provenance
+    return member_data, configs[index]
 
 
 def ensemble_payload(members: list[dict], path_of: list[str | Path]) -> dict:

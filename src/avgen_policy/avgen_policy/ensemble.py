@@ -24,6 +24,7 @@ from avgen_policy.config import AgentConfig
 OBSERVATION_KEYS = (
     ("agent",),
     ("env", "grid_size"),
+    ("env", "onset_mode"),
     ("env", "map_crop"),
     ("env", "map_pool"),
     ("model", "map_size"),

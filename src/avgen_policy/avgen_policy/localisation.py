@@ -47,7 +47,8 @@ class Samples:
         """(N, C, F, T) encoder input: the agent's magnitudes, the interaural coherence, or both."""
         if features not in FEATURES:
             raise ValueError(f"features must be one of {FEATURES}, not {features!r}")
-        parts = [self.features] if features != "phase" else []
+        # the magnitudes at the agents' input scale (log1p|STFT| has std ~0.1), as the coherence is
+        parts = [self.features * ModelConfig().spectrogram_scale] if features != "phase" else []
         if features != "magnitude":
             if self.phase is None:
                 raise ValueError("these samples were rendered without the interaural coherence")

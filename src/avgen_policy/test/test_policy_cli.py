@@ -264,7 +264,11 @@ def test_ship_model_ships_a_copy_taken_mid_run_with_the_logs_up_to_it(
     md = (tmp_path / "models" / "mid.md").read_text()
     assert f"- checkpoint: update 50 of `{run_dir / 'snap' / 'u50.pt'}` ({why}); the logs below end at update 50" in md
     assert "75: " not in md.split("- validation during training")[1].splitlines()[0]
-    assert any("--selected-by" in c and "--checkpoint snap/u50.pt" in c for c in card["commands"])
+    assert (
+        f"ros2 run avgen_policy ship_model --run {run_dir} --name mid --episodes 200 --checkpoint snap/u50.pt "
+        f"--selected-by '{why}'" in card["commands"]
+    )  # the command as one run's card has always given it
+    assert list(card)[:6] == ["name", "agent", "preset", "file", "provenance", "training_machine"]
     assert drawn == [[(50, 50)], [(50, 50)]]  # both PNGs (against decisions and minutes) end there too
     # the default (best.pt, else last.pt) still shows the whole run
     assert ship_model.main([*base, "--checkpoint", "last"]) == 0
@@ -273,7 +277,7 @@ def test_ship_model_ships_a_copy_taken_mid_run_with_the_logs_up_to_it(
     assert drawn[-1] == [(100, 100)]
 
 
-def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Path, monkeypatch) -> None:
+def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Path, monkeypatch, capsys) -> None:
     """Several --run ship one file that acts as one policy; the card gives every member's training
     and the ensemble's evaluation, and mismatched arguments are clear errors."""
     from avgen_policy.ensemble import PolicyEnsemble
@@ -322,6 +326,21 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
     ]
     shipped, _ = checkpoint.load(out / "ens.pt")
     assert checkpoint.is_ensemble(shipped) and [p["seed"] for p in shipped["members"]] == [0, 1]
+    # members chosen differently: one --selected-by per run, in order, in the command that remakes it
+    assert ship_model.main([*base, "--checkpoint", "snap/u50.pt", "--selected-by", "a", "--selected-by", "b"]) == 0
+    command = json.loads((out / "ens.json").read_text())["commands"][2]
+    assert command.endswith(" --selected-by a --selected-by b")
+    # one run twice is not an ensemble; members that see other inputs are refused before anything is written
+    dup = ["--name", "dup", "--out", str(out), "--run", str(runs[0]), "--run", str(runs[0])]
+    capsys.readouterr()
+    assert ship_model.main([*dup, "--checkpoint", "snap/u50.pt", "--selected-by", why]) == 1
+    assert "the members would share a checkpoint file" in capsys.readouterr().err
+    nav_cfg = load_config("av_nav", "cpu")
+    checkpoint.save(runs[1] / "last.pt", checkpoint.model_payload(build_policy(nav_cfg), nav_cfg))
+    bad = ["--name", "bad", "--out", str(tmp_path / "bad"), "--run", str(runs[0]), "--run", str(runs[1])]
+    assert ship_model.main([*bad, "--checkpoint", "snap/u50.pt", "--checkpoint", "last", "--selected-by", why]) == 1
+    assert "one agent kind" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists() and not (out / "dup.json").exists()
 
 
 def test_shipped_cards_are_ship_models_and_point_to_the_reasons_of_the_presets() -> None:

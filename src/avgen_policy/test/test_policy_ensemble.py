@@ -68,6 +68,26 @@ def test_ensemble_averages_log_probabilities_and_keeps_each_members_state() -> N
         assert torch.allclose(twin(obs, twin.initial_state(3), masks)[0], torch.log_softmax(la, -1), atol=1e-6)
 
 
+def test_each_member_carries_its_own_state_across_steps() -> None:
+    """Members of different widths stepped three times with their memory kept (masks 1): the
+    ensemble equals running them apart, so the state split cannot swap or mis-size halves."""
+    small = load_config("av_wan", "cpu", {"model": {"hidden": 32}})
+    wide = load_config("av_wan", "cpu")
+    a, b = _policies(small, (7,))[0], _policies(wide, (8,))[0]
+    ens = PolicyEnsemble([a, b])
+    state, sa, sb = ens.initial_state(2), a.initial_state(2), b.initial_state(2)
+    assert state.shape == (1, 2, 32 + wide.model.hidden)
+    with torch.no_grad():
+        for step in range(3):
+            obs, masks = _obs(2, wide, seed=10 + step), torch.ones(2) if step else torch.zeros(2)
+            logp, _, state, _ = ens(obs, state, masks)
+            la, _, sa, _ = a(obs, sa, masks)
+            lb, _, sb, _ = b(obs, sb, masks)
+            assert torch.allclose(logp, (torch.log_softmax(la, -1) + torch.log_softmax(lb, -1)) / 2, atol=1e-6)
+            assert torch.allclose(state, torch.cat([sa, sb], -1), atol=1e-6)
+    assert not torch.allclose(sa, torch.zeros_like(sa))  # the memory did move
+
+
 def test_members_of_different_kinds_are_refused() -> None:
     wan = build_policy(load_config("av_wan", "cpu"))
     nav = build_policy(load_config("av_nav", "cpu"))
@@ -118,7 +138,7 @@ def test_members_that_see_different_observations_are_a_clear_error(tmp_path) -> 
     good = checkpoint.ensemble_payload([checkpoint.load(paths[0])[0]] * 2, [paths[0]] * 2)
     bad = checkpoint.save(tmp_path / "bad.pt", {**good, "member_configs": good["member_configs"][:1]})
     with pytest.raises(checkpoint.CheckpointError, match=r"bad\.pt: an ensemble needs a list of at least 2"):
-        checkpoint.load_policy(bad)
+        checkpoint.load(bad)  # the config-only readers (stack, replay) see it too
 
 
 def test_evaluate_runs_an_ensemble_file_and_a_twin_ensemble_matches_its_member(tmp_path) -> None:
@@ -148,6 +168,16 @@ def test_evaluate_tool_takes_several_checkpoints_as_one_ensemble(tmp_path, capsy
     assert evaluate_tool.main(["--checkpoint", paths[0], "--checkpoint", paths[1], *argv]) == 0
     result = json.loads(out.read_text())
     assert result["agent"] == "av_wan (ensemble of a, b)" and len(result["rows"]) == 2
+    assert result["checkpoints"] == paths
     assert "| av_wan (ensemble of a, b) | val_unheard | 2 |" in capsys.readouterr().out
     assert evaluate_tool.main(["--checkpoint", "random", "--checkpoint", paths[0], *argv]) == 1
     assert "an ensemble takes checkpoints, not the reference agents" in capsys.readouterr().err
+    assert evaluate_tool.main(["--checkpoint", paths[0], "--checkpoint", paths[1], "--goal-greedy", *argv]) == 1
+    assert "an ensemble has no goal head" in capsys.readouterr().err
+    # two runs' last.pt: the label names their folders
+    for run, p in zip(("s0", "s1"), paths, strict=True):
+        (tmp_path / run).mkdir()
+        (tmp_path / run / "last.pt").write_bytes((tmp_path / p).read_bytes())
+    lasts = [str(tmp_path / run / "last.pt") for run in ("s0", "s1")]
+    assert evaluate_tool.main(["--checkpoint", lasts[0], "--checkpoint", lasts[1], *argv]) == 0
+    assert json.loads(out.read_text())["agent"] == "av_wan (ensemble of s0/last, s1/last)"

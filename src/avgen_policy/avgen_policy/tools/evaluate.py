@@ -91,21 +91,27 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     resolve_device(args.device)  # a device this machine lacks: one line, before any work
     if len(args.checkpoint) == 1:
-        return _evaluate(args, args.checkpoint[0], None)
+        return _evaluate(args, args.checkpoint[0], None, args.checkpoint)
     if any(spec in REFERENCE_AGENTS for spec in args.checkpoint):
         raise AvgenError(f"an ensemble takes checkpoints, not the reference agents {', '.join(REFERENCE_AGENTS)}")
+    if args.goal_greedy:
+        raise AvgenError("an ensemble has no goal head: evaluate its members one by one with --goal-greedy")
     with tempfile.TemporaryDirectory(prefix="avgen-ensemble-") as tmp:
         datas = [load(spec)[0] for spec in args.checkpoint]
         paths = [resolve_model(spec) for spec in args.checkpoint]
         path = save(Path(tmp) / "ensemble.pt", ensemble_payload(datas, paths))
-        label = f"ensemble of {', '.join(Path(spec).stem for spec in args.checkpoint)}"
-        return _evaluate(args, str(path), label)
+        stems = [p.stem for p in paths]
+        if len(set(stems)) < len(stems):  # runs/s0/last.pt and runs/s1/last.pt: name the folders too
+            stems = [f"{p.parent.name}/{p.stem}" for p in paths]
+        return _evaluate(args, str(path), f"ensemble of {', '.join(stems)}", [str(p) for p in paths])
 
 
-def _evaluate(args: argparse.Namespace, agent: str, label: str | None) -> int:
+def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoints: list[str]) -> int:
     config = None
     if agent not in REFERENCE_AGENTS:
-        _, config, _ = load_policy(agent)  # fail early and clearly on a bad checkpoint
+        policy, config, _ = load_policy(agent)  # fail early and clearly on a bad checkpoint
+        if args.goal_greedy and getattr(policy, "goal", None) is None and config.agent != "av_nav":
+            raise AvgenError(f"--goal-greedy needs a checkpoint with a goal head (model.goal_head), not {agent}")
     if args.goal_greedy and (config is None or config.agent == "av_nav" or not config.model.goal_head):
         raise AvgenError(
             f"--goal-greedy needs an AV-WaN / AV-GeN checkpoint with a goal head (model.goal_head), not {agent}"
@@ -154,6 +160,7 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None) -> int:
     if args.goal_greedy:
         name += ", goal-greedy"
     result = report(rows, name, split_label)
+    result["checkpoints"] = checkpoints
     result["wall_s"] = round(time.monotonic() - started, 1)
     result["nproc"] = nproc
     result["kernels"] = kernels.mode()
@@ -176,7 +183,7 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None) -> int:
                 library,
                 out.with_suffix("").parent / "pictures",
                 [e.episode_id for e in episodes[: args.pictures]],
-                label or Path(agent).stem,
+                (label or Path(agent).stem).replace(", ", "+").replace(" ", "_").replace("/", "-"),
             )
             for path in drawn:
                 print(path)

@@ -67,11 +67,13 @@ def main(argv: list[str] | None = None) -> int:
         with tqdm(total=args.train + args.val, desc=f"render {Path(head).name}", unit="obs") as bar:
             train = render_samples("train", "train", args.train, args.seed, sofa, progress=bar)
             val = render_samples("val", "val", args.val, args.seed + 1, sofa, progress=bar)
+        render_s = round(time.monotonic() - start, 1)
         for features in args.features or ["magnitude"]:
+            start = time.monotonic()
             net = train_bearing(train, args.epochs, args.seed, features=features)
             results.append({"head": head, "features": features,
                             **summarise(predict(net, val, features), val, args.seed),
-                            "wall_s": round(time.monotonic() - start, 1)})  # fmt: skip
+                            "render_s": render_s, "train_s": round(time.monotonic() - start, 1)})  # fmt: skip
     out = {
         "train": {"homes": "train", "sounds": "train", "observations": args.train},
         "val": {"homes": "val", "sounds": "val (unheard)", "observations": args.val},

@@ -57,11 +57,12 @@ PRESETS_POINTER = (
 )
 
 
-def pick_checkpoint(run: Path, which: str = "best") -> Path:
+def pick_checkpoint(run: Path, which: str = "best", inside_first: bool = False) -> Path:
     """``best``: best.pt, else last.pt; ``last``: last.pt only; anything else: a checkpoint file
-    (a copy of last.pt taken during the run, say), as given or inside the run folder."""
+    (a copy of last.pt taken during the run, say), as given or inside the run folder
+    (``inside_first``: inside the run folder before as given)."""
     if which not in ("best", "last"):
-        for path in (Path(which), run / which):
+        for path in (run / which, Path(which)) if inside_first else (Path(which), run / which):
             if path.is_file():
                 return path
         raise AvgenError(f"--checkpoint {which}: no such file (nor in {run}); give best, last or a checkpoint file")
@@ -401,24 +402,39 @@ def main(argv: list[str] | None = None) -> int:
         reasons = reasons * len(runs)
     if reasons and len(reasons) != len(runs):
         raise AvgenError(f"{len(runs)} --run but {len(reasons)} --selected-by: give one per run, or one for all")
+    raw_reasons = reasons
     reasons = [r.strip() for r in reasons] or [""] * len(runs)
     for spec, reason in zip(specs, reasons, strict=True):
         if spec not in ("best", "last") and not reason:
             raise AvgenError("a checkpoint FILE needs --selected-by: the card must say how it was chosen")
     ensemble = len(runs) > 1
+    # one FILE for every run names a file inside each run (snapshots/u450.pt), not one file for all
+    sources = [pick_checkpoint(run, spec, inside_first=ensemble) for run, spec in zip(runs, specs, strict=True)]
+    if len({src.resolve() for src in sources}) < len(sources):
+        raise AvgenError(
+            "the members would share a checkpoint file ("
+            + ", ".join(str(src) for src in sources)
+            + "): give each --run its own training run"
+        )
+    loaded = [checkpoint.load(src) for src in sources]
+    for (data, _), src in zip(loaded, sources, strict=True):
+        if checkpoint.is_ensemble(data):
+            raise AvgenError(f"{src}: already an ensemble; ship from its members' runs instead")
+    shipped = None
+    if ensemble:  # refuse members that do not fit together before writing anything
+        try:
+            shipped = checkpoint.ensemble_payload([d for d, _ in loaded], sources)
+        except checkpoint.CheckpointError as exc:
+            raise AvgenError(str(exc)) from None
     args.out.mkdir(parents=True, exist_ok=True)
     members, payloads, configs = [], [], []
     for i, (run, spec, reason) in enumerate(zip(runs, specs, reasons, strict=True)):
         png = args.out / (f"{args.name}_m{i}_learning_curves.png" if ensemble else f"{args.name}_learning_curves.png")
-        fields, payload, config = member_card(run, spec, reason, png)
+        fields, payload, config = member_card(run, sources[i], loaded[i], spec, reason, png)
         members.append(fields)
         payloads.append(payload)
         configs.append(config)
-    if ensemble:
-        try:
-            shipped = checkpoint.ensemble_payload(payloads, [m["provenance"]["source"] for m in members])
-        except checkpoint.CheckpointError as exc:
-            raise AvgenError(str(exc)) from None
+    if shipped is not None:
         shipped["members"] = [p["provenance"] for p in payloads]
     else:
         shipped = payloads[0]
@@ -426,39 +442,56 @@ def main(argv: list[str] | None = None) -> int:
     model_path = checkpoint.save(args.out / f"{args.name}.pt", shipped)
     evaluation = evaluate_splits(model_path, args.episodes, args.nproc)
     preset = preset_of(config)
-    ship_command = (
-        f"ros2 run avgen_policy ship_model --name {args.name} --episodes {args.episodes}"
-        + "".join(
-            f" --run {run}" + (f" --checkpoint {spec}" if spec != "best" else "")
-            for run, spec in zip(runs, specs, strict=True)
-        )
-        + "".join(f" --selected-by {shlex.quote(r)}" for r in dict.fromkeys(r for r in reasons if r))
-    )
-    card = {
-        "name": args.name,
-        "agent": config.agent,
-        "preset": preset,
-        "file": model_path.name,
-        "training_machine": f"{machine.cpu_model()}, {os.cpu_count()} cores, no GPU (the machine that shipped it)",
-    }
     if ensemble:
-        card["members"] = [{k: v for k, v in m.items() if k != "train_commands"} for m in members]
-        card["config"] = to_dict(config)
+        # one --selected-by when every member was chosen alike, else one per run, in order
+        said = ([reasons[0]] if reasons[0] else []) if len(set(reasons)) == 1 else reasons
+        ship_command = (
+            f"ros2 run avgen_policy ship_model --name {args.name} --episodes {args.episodes}"
+            + "".join(
+                f" --run {run}" + (f" --checkpoint {spec}" if spec != "best" else "")
+                for run, spec in zip(runs, specs, strict=True)
+            )
+            + "".join(f" --selected-by {shlex.quote(r)}" for r in said)
+        )
+    else:  # as one run's card always said it
+        ship_command = (
+            f"ros2 run avgen_policy ship_model --run {runs[0]} --name {args.name} --episodes {args.episodes}"
+            + (f" --checkpoint {specs[0]}" if specs[0] != "best" else "")
+            + (f" --selected-by {shlex.quote(raw_reasons[0])}" if raw_reasons else "")
+        )
+    commands = [
+        *(c for m in members for c in m["train_commands"]),
+        ship_command,
+        *evaluate_commands(args.name, args.episodes),
+    ]
+    machine_text = f"{machine.cpu_model()}, {os.cpu_count()} cores, no GPU (the machine that shipped it)"
+    head = {"name": args.name, "agent": config.agent, "preset": preset, "file": model_path.name}
+    shipped_at = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    if ensemble:
         seeds = ", ".join(str(m["provenance"]["seed"]) for m in members)
-        card["departures"] = [f"ensemble: 1 -> {len(members)} policies (seeds {seeds})", *departures(config)]
-    else:
-        card.update({k: v for k, v in members[0].items() if k not in ("train_commands", "run")})
-    card.update(
-        {
+        card = {
+            **head,
+            "training_machine": machine_text,
+            "members": [{k: v for k, v in m.items() if k != "train_commands"} for m in members],
             "evaluation": evaluation,
-            "commands": [
-                *(c for m in members for c in m["train_commands"]),
-                ship_command,
-                *evaluate_commands(args.name, args.episodes),
-            ],
-            "shipped_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "config": to_dict(config),
+            "departures": [f"ensemble: 1 -> {len(members)} policies (seeds {seeds})", *departures(config)],
+            "commands": commands,
+            "shipped_at": shipped_at,
         }
-    )
+    else:  # the keys in the order one run's card always had
+        m = members[0]
+        card = {
+            **head,
+            "provenance": m["provenance"],
+            "training_machine": machine_text,
+            **{k: m[k] for k in ("curves", "logs_upto", "last_train_row", "last_val_row", "validation", "plateau")},
+            "evaluation": evaluation,
+            "config": m["config"],
+            "departures": m["departures"],
+            "commands": commands,
+            "shipped_at": shipped_at,
+        }
     (args.out / f"{args.name}.json").write_text(json.dumps(card, indent=1) + "\n")
     (args.out / f"{args.name}.md").write_text(markdown(card))
     print(markdown(card))
@@ -470,13 +503,12 @@ def preset_of(config) -> str:
     return "cpu" if config.model.hidden <= 128 else "paper"
 
 
-def member_card(run: Path, spec: str, selected_by: str, png: Path) -> tuple[dict, dict, object]:
+def member_card(
+    run: Path, source: Path, loaded: tuple, spec: str, selected_by: str, png: Path
+) -> tuple[dict, dict, object]:
     """(the card's fields of one trained policy, its shipped payload, its config)."""
-    source = pick_checkpoint(run, spec)
     chosen = spec not in ("best", "last")
-    data, config = checkpoint.load(source)
-    if checkpoint.is_ensemble(data):
-        raise AvgenError(f"{source}: already an ensemble; ship from its members' runs instead")
+    data, config = loaded
     payload = shipped_payload(data, source)
     if selected_by:
         payload["provenance"]["selected_by"] = selected_by
