@@ -319,11 +319,13 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
     assert "- all members together: 25,600 decisions" in md
     assert "- config against member 0's: the same" in md
     assert card["departures"][0] == "ensemble: 1 -> 2 policies (seeds 0, 1)"
+    from avgen_common.config import to_dict
     from avgen_policy.tools.ship_model import config_differences
 
-    assert config_differences({"a": {"b": 1}, "train": {"seed": 0}}, {"a": {"b": 2}, "train": {"seed": 1}}) == [
-        "a.b: 1 -> 2"
-    ]
+    base_cfg = load_config("av_gen", "cpu")
+    other = load_config("av_gen", "cpu", {"imitation": {"arrival_weight": 3.0}, "train": {"seed": 1}})
+    assert config_differences(to_dict(base_cfg), to_dict(other)) == ["imitation.arrival_weight: 1.0 -> 3.0"]
+    assert config_differences(base_cfg, other) == ["imitation.arrival_weight: 1.0 -> 3.0"]  # configs or their dicts
     shipped, _ = checkpoint.load(out / "ens.pt")
     assert checkpoint.is_ensemble(shipped) and [p["seed"] for p in shipped["members"]] == [0, 1]
     # members chosen differently: one --selected-by per run, in order, in the command that remakes it

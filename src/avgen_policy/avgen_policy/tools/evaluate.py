@@ -107,12 +107,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoints: list[str]) -> int:
-    config = None
+    config = policy = None
     if agent not in REFERENCE_AGENTS:
         policy, config, _ = load_policy(agent)  # fail early and clearly on a bad checkpoint
-        if args.goal_greedy and getattr(policy, "goal", None) is None and config.agent != "av_nav":
-            raise AvgenError(f"--goal-greedy needs a checkpoint with a goal head (model.goal_head), not {agent}")
-    if args.goal_greedy and (config is None or config.agent == "av_nav" or not config.model.goal_head):
+    if args.goal_greedy and (config is None or config.agent == "av_nav" or getattr(policy, "goal", None) is None):
         raise AvgenError(
             f"--goal-greedy needs an AV-WaN / AV-GeN checkpoint with a goal head (model.goal_head), not {agent}"
         )
@@ -183,7 +181,7 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
                 library,
                 out.with_suffix("").parent / "pictures",
                 [e.episode_id for e in episodes[: args.pictures]],
-                (label or Path(agent).stem).replace(", ", "+").replace(" ", "_").replace("/", "-"),
+                Path(agent).stem,  # an ensemble's temporary file is ensemble.pt
             )
             for path in drawn:
                 print(path)

@@ -169,15 +169,10 @@ def departures(config) -> list[str]:
     from avgen_policy.config import load_config
 
     try:
-        paper = flat_values(load_config(config.name, "paper"))
+        paper = load_config(config.name, "paper")
     except Exception:  # a config file that is gone or changed: the card says so instead of failing
         return ["(the paper preset of this config could not be loaded to compare)"]
-    ours = flat_values(config)
-    return [
-        f"{key}: {paper[key]!r} -> {ours[key]!r}"
-        for key in sorted(ours)
-        if key in paper and ours[key] != paper[key] and not key.startswith("train.") and key != "name"
-    ]
+    return config_differences(paper, config)
 
 
 def imitated(cfg: dict, updates: int) -> int:
@@ -264,24 +259,18 @@ def markdown(card: dict) -> str:
     return "\n".join(lines)
 
 
-def config_differences(first: dict, other: dict) -> list[str]:
-    """``key: first's value -> other's`` for every setting but the run's bookkeeping (``train.*``)."""
-    a, b = flat_dict(first), flat_dict(other)
+def config_differences(first, other) -> list[str]:
+    """``key: first's value -> other's`` for every setting of two configs (AgentConfig or its
+    dict) but the run's bookkeeping (``train.*``, the name)."""
+    from avgen_common.config import from_dict
+    from avgen_policy.config import AgentConfig
+
+    a, b = (flat_values(c if isinstance(c, AgentConfig) else from_dict(AgentConfig, c)) for c in (first, other))
     return [
-        f"{key}: {a.get(key)!r} -> {b.get(key)!r}"
-        for key in sorted(set(a) | set(b))
-        if a.get(key) != b.get(key) and not key.startswith("train.") and key != "name"
+        f"{key}: {a[key]!r} -> {b[key]!r}"
+        for key in sorted(a)
+        if a[key] != b[key] and not key.startswith("train.") and key != "name"
     ]
-
-
-def flat_dict(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(flat_dict(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def member_lines(card: dict, training_machine: str) -> list[str]:
