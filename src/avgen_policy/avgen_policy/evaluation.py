@@ -27,10 +27,12 @@ from avgen_policy.config import AgentConfig
 from avgen_policy.stats import format_interval, summarise
 from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import Episode
-from avgen_sim.sounds import SoundBank
+from avgen_sim.errors import SoundError
+from avgen_sim.sounds import SoundBank, spec_of
 from avgen_sim.world import SceneLibrary
 
 REFERENCE_AGENTS = ("random", "oracle", "waypoint_oracle", "goal_greedy")
+BREAKDOWNS = ("family", "sound", "scene")  # what ``breakdown`` groups episodes by
 
 
 def _row(ep: Episode, metrics: dict, decisions: int, actions: Sequence[int] = ()) -> dict:
@@ -230,6 +232,39 @@ def markdown_table(results: list[dict]) -> str:
         pct = " | ".join(format_interval(r[key], 100.0) for key in ("sr", "spl", "sna"))
         metres = format_interval(r["distance_to_goal"], 1.0, 2)
         lines.append(f"| {r['agent']} | {r['split']} | {r['episodes']} | {pct} | {metres} |")
+    return "\n".join(lines)
+
+
+def group_of(row: dict, by: str) -> str:
+    """The group of one episode's row: its sound's family (a recorded sound of ``--sounds`` is its
+    own family), its sound, or its scene."""
+    if by == "scene":
+        return row["scene_id"]
+    if by == "sound":
+        return row["sound_id"]
+    if by == "family":
+        try:
+            return spec_of(row["sound_id"]).family
+        except SoundError:
+            return row["sound_id"]
+    raise ValueError(f"breakdown by one of {BREAKDOWNS}, not {by!r}")
+
+
+def breakdown(rows: list[dict], by: str) -> list[dict]:
+    """SR and SPL per group of episodes (:func:`group_of`), hardest group first: where an agent
+    fails, e.g. which sound families make a heard split harder than an unheard one."""
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(group_of(row, by), []).append(row)
+    out = [{"group": name, **summarise(members)} for name, members in groups.items()]
+    return sorted(out, key=lambda g: (g["sr"]["mean"], g["group"]))
+
+
+def markdown_breakdown(groups: list[dict], by: str) -> str:
+    lines = [f"| {by} | episodes | SR % | SPL % |", "|---|---|---|---|"]
+    for g in groups:
+        sr, spl = format_interval(g["sr"], 100.0), format_interval(g["spl"], 100.0)
+        lines.append(f"| {g['group']} | {g['episodes']} | {sr} | {spl} |")
     return "\n".join(lines)
 
 

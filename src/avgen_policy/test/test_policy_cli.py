@@ -142,6 +142,8 @@ def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
         "3",
         "--json",
         str(tmp_path / "oracle.json"),
+        "--by",
+        "family",
     )
     assert r.returncode == 0, r.stderr
     result = json.loads((tmp_path / "oracle.json").read_text())
@@ -149,6 +151,11 @@ def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
     lo, hi = result["sr"]["ci95"]
     assert 0.0 < lo < 1.0 and hi == 1.0
     assert "| oracle | test_unheard | 3 |" in r.stdout
+    # --by family: the same episodes per sound family, in the printout and the .md beside the JSON
+    families = result["by"]["family"]
+    assert sum(g["episodes"] for g in families) == 3 and all(g["sr"]["mean"] == 1.0 for g in families)
+    assert "| family | episodes | SR % | SPL % |" in r.stdout
+    assert f"| {families[0]['group']} | {families[0]['episodes']} |" in (tmp_path / "oracle.md").read_text()
 
 
 def test_evaluate_in_two_processes_gives_the_same_rows_and_exits_cleanly(tmp_path: Path) -> None:

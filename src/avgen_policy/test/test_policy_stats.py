@@ -20,3 +20,34 @@ def test_format_interval_reads_a_summary():
     summary = summarise(rows)
     assert format_interval(summary["sr"], 100.0) == "50.0 [9.5, 90.5]"  # Wilson, n = 2
     assert format_interval(summary["distance_to_goal"], 1.0, 2) == "1.00 [1.00, 1.00]"
+
+
+def _row(scene: str, sound: str, success: int) -> dict:
+    return {"scene_id": scene, "sound_id": sound, "success": success, "spl": 0.5 * success, "sna": 0.0,
+            "soft_spl": 0.0, "distance_to_goal": 1.0 - success, "num_actions": 20}  # fmt: skip
+
+
+def test_breakdown_groups_by_family_hardest_first():
+    """evaluate --by: one row per sound family (variants pooled), the lowest SR first; a recorded
+    sound (--sounds) is its own family; the groups hold every episode once."""
+    from avgen_policy.evaluation import breakdown, markdown_breakdown
+
+    rows = [_row("h0", "piano_1", 0), _row("h1", "piano_3", 1), _row("h0", "dog_bark_2", 1), _row("h1", "bell", 0)]
+    groups = breakdown(rows, "family")
+    assert [g["group"] for g in groups] == ["bell", "piano", "dog_bark"]
+    assert [g["episodes"] for g in groups] == [1, 2, 1]
+    assert groups[1]["sr"]["mean"] == 0.5 and groups[1]["spl"]["mean"] == 0.25
+    assert [g["group"] for g in breakdown(rows, "scene")] == ["h0", "h1"]  # ties by name
+    assert len(breakdown(rows, "sound")) == 4
+    table = markdown_breakdown(groups, "family")
+    assert table.splitlines()[0] == "| family | episodes | SR % | SPL % |"
+    assert "| piano | 2 | 50.0 [9.5, 90.5] |" in table
+
+
+def test_breakdown_refuses_an_unknown_grouping():
+    import pytest
+
+    from avgen_policy.evaluation import breakdown
+
+    with pytest.raises(ValueError, match="family"):
+        breakdown([_row("h0", "piano_1", 1)], "room")

@@ -10,6 +10,7 @@ Examples:
   ros2 run avgen_policy evaluate --checkpoint av_gen --sounds ~/my_sounds --split test_unheard --json mine.json
   ros2 run avgen_policy evaluate --checkpoint av_gen --scene ~/maps/office.yaml --episodes 50 --json office.json
   ros2 run avgen_policy evaluate --checkpoint runs/s0/last.pt --checkpoint runs/s1/last.pt --split val_unheard
+  ros2 run avgen_policy evaluate --checkpoint av_gen --split test_heard --by family
 
 --checkpoint is a checkpoint file, a shipped model (av_nav, av_wan, av_gen) or a reference agent
 (random; oracle, the shortest path action by action; waypoint_oracle, AV-WaN's maps and planner
@@ -18,8 +19,8 @@ nearest the true goal in a straight line). --goal-greedy makes a checkpoint with
 (model.goal_head) walk toward where its head says the sound is, instead of following its actor:
 how well it localises the sound. Several --checkpoint files act as one seed ensemble (their
 log-probabilities averaged, as ship_model ships several --run). Prints a Markdown table; --json
-writes the summary and per-episode rows (and a .md table beside it); --pictures K draws the
-trajectories of the first K episodes.
+writes the summary and per-episode rows (and a .md table beside it); --by family|sound|scene adds
+SR and SPL per group, hardest first; --pictures K draws the trajectories of the first K episodes.
 """
 
 from __future__ import annotations
@@ -33,7 +34,17 @@ from pathlib import Path
 
 from avgen_policy.checkpoint import ensemble_payload, load, load_policy, resolve_model, save
 from avgen_policy.devices import resolve_device
-from avgen_policy.evaluation import REFERENCE_AGENTS, draw_trajectories, evaluate, markdown_table, report, with_sounds
+from avgen_policy.evaluation import (
+    BREAKDOWNS,
+    REFERENCE_AGENTS,
+    breakdown,
+    draw_trajectories,
+    evaluate,
+    markdown_breakdown,
+    markdown_table,
+    report,
+    with_sounds,
+)
 from avgen_sim import kernels, machine, sounds
 from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS, EpisodeSampler, load_split
@@ -79,6 +90,12 @@ def main(argv: list[str] | None = None) -> int:
         "--scene", nargs="+", metavar="MAP", help="map_server YAMLs / scene files instead of the split's scenes"
     )
     p.add_argument("--json", metavar="OUT", help="write the summary and per-episode rows here")
+    p.add_argument(
+        "--by",
+        action="append",
+        choices=BREAKDOWNS,
+        help="also give SR and SPL per sound family, sound or scene, hardest first (repeatable)",
+    )
     p.add_argument("--pictures", type=int, default=0, metavar="K", help="draw the trajectories of the first K episodes")
     p.add_argument("--envs", type=int, default=8, help="parallel environments per process (default 8)")
     p.add_argument("--nproc", type=int, default=1, help="processes, each evaluating a slice of the episodes")
@@ -164,6 +181,9 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
     result["kernels"] = kernels.mode()
     result["machine"] = machine.describe()
     table = markdown_table([result])
+    for by in dict.fromkeys(args.by or []):  # each once, in the order given
+        result.setdefault("by", {})[by] = breakdown(rows, by)
+        table += "\n\n" + markdown_breakdown(result["by"][by], by)
     print(table)
     print(
         f"{len(rows)} episodes in {result['wall_s']:.0f} s with {nproc} process{'es' if nproc > 1 else ''} "
