@@ -7,6 +7,10 @@
 - ``steps_per_second_uncached``: the same with every depth image rendered (cache of one image).
 - ``brir_ms_median``: one cold binaural RIR at a grid pose (every node and heading of test
   episodes; the per-source path field, computed once per episode, is ``source_field_ms``).
+- ``heard_chain_*_ms``: the same poses' chain to the acoustic map's value (every low-level step
+  of a waypoint agent), median per stage: ``brir``, ``folded_spectrum`` (the BRIR folded onto one
+  second and its FFT), ``render`` (spectral product and inverse FFT: the steady-state audio),
+  ``intensity``. The two FFTs are a floor no kernel removes.
 - ``audio_steps_per_second``: full low-level steps with depth + audio + spectrogram + intensity,
   warm cache (the same episodes and actions replayed); ``audio_steps_per_second_cold`` the
   first pass, where every new pose renders its BRIR, audio and features.
@@ -27,10 +31,11 @@ import numpy as np
 
 from avgen_sim import kernels, machine, sounds
 from avgen_sim.acoustics import BRIRModel
-from avgen_sim.audio import AudioRenderer
+from avgen_sim.audio import AudioRenderer, fft_module, folded_spectrum, render_steady
 from avgen_sim.cli import pin_to_one_core, tool
 from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import EpisodeSampler, load_split, resolve, scene_ids
+from avgen_sim.features import intensity
 from avgen_sim.homes import generate_home
 from avgen_sim.navgraph import NavGraph
 from avgen_sim.world import SceneLibrary
@@ -75,22 +80,39 @@ def bench_steps(library: SceneLibrary, envs: int, steps: int, cache: int, warmup
     return envs * steps / dt, env.depth_cache_stats
 
 
-def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float]:
+def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, dict]:
+    """Median cold BRIR, per-source field, and the chain from a pose to the acoustic map's value
+    (every low-level step of a waypoint agent): BRIR, its folded spectrum (fold + FFT), the steady
+    render (spectral product + inverse FFT), the intensity; median ms per stage."""
     times, fields = [], []
+    chain: dict[str, list[float]] = {"brir": [], "folded_spectrum": [], "render": [], "intensity": []}
+    samples = int(sounds.SAMPLE_RATE * sounds.CLIP_SECONDS)
     for ep in load_split("test_unheard")[:: max(1, 1000 // episodes)][:episodes]:
         res = resolve(ep, library)
         g = res.entry.graph
         model = BRIRModel(res.entry.scene)
         source = g.positions[res.goal_node]
+        clip = sounds.SoundBank().clip(ep.sound_id).astype(np.float64)
+        clip_f = fft_module().rfft(clip)
         t = time.perf_counter()
         model.acoustics.source_field(source)
         fields.append(time.perf_counter() - t)
         for n in range(g.num_nodes):
             for h in range(4):
-                t = time.perf_counter()
-                model.brir(source, g.positions[n], h * np.pi / 2)
-                times.append(time.perf_counter() - t)
-    return float(np.median(times) * 1e3), float(np.median(fields) * 1e3)
+                t0 = time.perf_counter()
+                brir = model.brir(source, g.positions[n], h * np.pi / 2)
+                t1 = time.perf_counter()
+                folded = folded_spectrum(brir.data, samples).astype(np.complex64)
+                t2 = time.perf_counter()
+                heard = render_steady(clip, None, 0, samples, (clip_f, folded))
+                t3 = time.perf_counter()
+                intensity(heard)
+                t4 = time.perf_counter()
+                times.append(t1 - t0)
+                for stage, dt in zip(chain, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+                    chain[stage].append(dt)
+    medians = {k: round(float(np.median(v) * 1e3), 3) for k, v in chain.items()}
+    return float(np.median(times) * 1e3), float(np.median(fields) * 1e3), medians
 
 
 def bench_audio_steps(library: SceneLibrary, envs: int, steps: int) -> tuple[float, float]:
@@ -163,9 +185,11 @@ def _figures(library: SceneLibrary, args: argparse.Namespace) -> dict:
     result["depth_cache"] = stats
     sps_cold, _ = bench_steps(library, args.envs, max(5, steps // 10), 1, warmup=2)
     result["steps_per_second_uncached"] = round(sps_cold, 1)
-    brir_ms, field_ms = bench_brir(library, 2 if args.quick else 8)
+    brir_ms, field_ms, chain = bench_brir(library, 2 if args.quick else 8)
     result["brir_ms_median"] = round(brir_ms, 3)
     result["source_field_ms"] = round(field_ms, 2)
+    for stage, ms in chain.items():  # one cold pose's acoustic-map value, stage by stage
+        result[f"heard_chain_{stage}_ms"] = ms
     warm, cold = bench_audio_steps(library, args.envs, 20 if args.quick else 150)
     result["audio_steps_per_second"] = round(warm, 1)
     result["audio_steps_per_second_cold"] = round(cold, 1)
