@@ -11,7 +11,8 @@ everything else), the physical reason a direction is hard to hear out of sight.
 Used to decide whether a measured HRTF (a SOFA file such as Debian libmysofa's MIT KEMAR) helps
 the agents: same poses, same sounds, two heads; and whether the interaural phase, which the
 magnitude spectrogram drops, would (``FEATURES``: the same encoder on the magnitudes, on the
-interaural coherence of :func:`avgen_sim.features.interaural_coherence`, or on both).
+interaural coherence of :func:`avgen_sim.features.interaural_coherence`, or on both); and which
+input scale of the magnitudes serves it better (``log_magnitude``: ``model.spectrogram_log``).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import torch
 from torch import nn
 
 from avgen_policy.config import ModelConfig
-from avgen_policy.networks import audio_encoder
+from avgen_policy.networks import audio_encoder, prepare_spectrogram
 from avgen_sim import sounds
 from avgen_sim.acoustics import AcousticConfig
 from avgen_sim.audio import AudioRenderer
@@ -32,7 +33,7 @@ from avgen_sim.features import interaural_coherence, spectrogram
 from avgen_sim.world import SceneLibrary
 
 DIRECT_WINDOW_S = 0.005  # the first arrival's share: 1 ms before to 5 ms after it
-FEATURES = ("magnitude", "phase", "magnitude+phase")
+FEATURES = ("magnitude", "log_magnitude", "phase", "magnitude+phase")
 
 
 @dataclass
@@ -47,13 +48,14 @@ class Samples:
         """(N, C, F, T) encoder input: the agent's magnitudes, the interaural coherence, or both."""
         if features not in FEATURES:
             raise ValueError(f"features must be one of {FEATURES}, not {features!r}")
-        # the magnitudes at the agents' input scale (log1p|STFT| has std ~0.1), as the coherence is
-        parts = [self.features * ModelConfig().spectrogram_scale] if features != "phase" else []
-        if features != "magnitude":
+        # the magnitudes as the agents' encoder gets them (model.spectrogram_log off or on)
+        cfg = ModelConfig(spectrogram_log=features == "log_magnitude")
+        parts = [prepare_spectrogram(torch.as_tensor(self.features), cfg)] if features != "phase" else []
+        if features in ("phase", "magnitude+phase"):
             if self.phase is None:
                 raise ValueError("these samples were rendered without the interaural coherence")
-            parts.append(self.phase)
-        return torch.as_tensor(np.concatenate(parts, axis=-1)).permute(0, 3, 1, 2)
+            parts.append(torch.as_tensor(self.phase).permute(0, 3, 1, 2))
+        return torch.cat(parts, dim=1)
 
 
 def render_samples(

@@ -71,9 +71,20 @@ def prepare_depth(depth: torch.Tensor, max_depth: float) -> torch.Tensor:
     return d.clamp(0.0, max_depth) / max_depth
 
 
-def prepare_spectrogram(spec: torch.Tensor, scale: float) -> torch.Tensor:
-    """(B, F, T, 2) features -> (B, 2, F, T) network input at about unit scale."""
-    return spec.permute(0, 3, 1, 2) * scale
+# model.spectrogram_log: log(|STFT| + LOG_FLOOR), centred and scaled by the mean and standard
+# deviation measured on 1,500 rendered train observations (train homes and sounds, seed 5).
+LOG_FLOOR = 1e-4  # about the quietest 30 % of the pooled bins sit below it
+LOG_CENTRE, LOG_SPREAD = -4.8, 3.3
+
+
+def prepare_spectrogram(spec: torch.Tensor, cfg: ModelConfig) -> torch.Tensor:
+    """(B, F, T, 2) features (log1p of the pooled |STFT|) -> (B, 2, F, T) network input at about
+    unit scale: ``spectrogram_scale`` times the features, or, with ``spectrogram_log``, the log
+    magnitudes, whose left-right difference is the interaural level difference at any loudness."""
+    x = spec.permute(0, 3, 1, 2)
+    if cfg.spectrogram_log:
+        return (torch.log(torch.expm1(x).clamp_min(0.0) + LOG_FLOOR) - LOG_CENTRE) / LOG_SPREAD
+    return x * cfg.spectrogram_scale
 
 
 def prepare_acoustic(crop: torch.Tensor) -> torch.Tensor:
@@ -163,7 +174,7 @@ class AVNav(RecurrentPolicy):
         self.depth = ConvEncoder(1, cfg.depth_shape, [(32, 8, 4), (64, 4, 2), (64, 3, 2)], cfg.hidden)
 
     def encode(self, obs):
-        audio = self.audio(prepare_spectrogram(obs["spectrogram"], self.config.spectrogram_scale))
+        audio = self.audio(prepare_spectrogram(obs["spectrogram"], self.config))
         depth = self.depth(prepare_depth(obs["depth"], self.config.depth_max))
         return torch.cat([audio, depth], dim=1), audio
 
@@ -182,7 +193,7 @@ class AVWaN(RecurrentPolicy):
         )
 
     def encode(self, obs):
-        audio = self.audio(prepare_spectrogram(obs["spectrogram"], self.config.spectrogram_scale))
+        audio = self.audio(prepare_spectrogram(obs["spectrogram"], self.config))
         geo = self.map(obs["occupancy"])
         acoustic = self.acoustic(prepare_acoustic(obs["acoustic"]).unsqueeze(1))
         return torch.cat([audio, geo, acoustic], dim=1), audio

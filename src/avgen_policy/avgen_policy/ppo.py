@@ -157,7 +157,7 @@ class _TrainForward(nn.Module):
         if afso_index is None:
             return logits, values, None, None, goal
         flat = audio.reshape(-1, audio.shape[-1])[afso_index]
-        alt_features = self.policy.audio(prepare_spectrogram(alt, self.policy.config.spectrogram_scale))
+        alt_features = self.policy.audio(prepare_spectrogram(alt, self.policy.config))
         head = getattr(self.policy, "project", lambda z: z)
         return logits, values, head(flat), head(alt_features), goal
 

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from avgen_policy import localisation
+from avgen_policy import localisation, networks
 from avgen_policy.tools import localisation_probe
 
 
@@ -26,6 +26,10 @@ def test_samples_hold_the_agents_spectrogram_and_the_interaural_coherence(sample
     both = samples.inputs("magnitude+phase")
     assert both.shape == (24, 4, 65, 26)
     assert np.array_equal(both[:, :2].numpy(), samples.inputs("magnitude").numpy())
+    # log_magnitude is what an agent with model.spectrogram_log feeds its encoder
+    logs = samples.inputs("log_magnitude")
+    expected = np.log(np.expm1(samples.features.astype(np.float64)) + networks.LOG_FLOOR) - networks.LOG_CENTRE
+    assert np.allclose(logs.numpy(), np.moveaxis(expected / networks.LOG_SPREAD, -1, 1), atol=1e-4)
     with pytest.raises(ValueError, match="features must be one of"):
         samples.inputs("ild")
 

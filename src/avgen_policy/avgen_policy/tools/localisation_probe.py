@@ -5,13 +5,15 @@ in line of sight, else the last portal) on the train homes with training sounds,
 the val homes with unheard (val) sounds; prints the errors in and out of sight, a chance level
 (the same predictions shuffled), and the BRIRs' direct-to-rest energy ratios. Pass several heads
 to compare them on the same poses and sounds, and several --features to compare what the encoder
-sees: the agents' magnitude spectrogram, the interaural coherence (the phase it drops), or both.
+sees: the agents' magnitude spectrogram (as log1p, the default input, or as log magnitudes,
+model.spectrogram_log), the interaural coherence (the phase it drops), or magnitudes and phase.
 
 Examples:
   ros2 run avgen_policy localisation_probe
   ros2 run avgen_policy localisation_probe --head spherical \\
       --head /usr/share/libmysofa/MIT_KEMAR_normal_pinna.sofa --train 8000 --val 2000
   ros2 run avgen_policy localisation_probe --features magnitude --features magnitude+phase --features phase
+  ros2 run avgen_policy localisation_probe --features magnitude --features log_magnitude --train 6000
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         "--features",
         action="append",
         choices=FEATURES,
-        help="what the encoder sees (repeatable; default: magnitude, the agents' spectrogram)",
+        help="what the encoder sees (repeatable; default: magnitude, the agents' default input)",
     )
     p.add_argument("--train", type=int, default=8000, help="training observations (default 8000)")
     p.add_argument("--val", type=int, default=2000, help="held-out observations (default 2000)")
