@@ -38,9 +38,10 @@ class ModelConfig:
     stop_bias: float = -1.5  # initial logit offset of STOP: an untrained agent explores before it stops
     spectrogram_scale: float = 10.0  # log1p|STFT| of our sounds has std ~0.1: scaled to ~unit inputs
     # The audio encoder's input. False: the observation, log1p of the pooled |STFT| (SoundSpaces'),
-    # times spectrogram_scale; our magnitudes are mostly far below 1, where log1p is linear and the
-    # interaural level difference of a quiet bin is lost. True: log(|STFT| + 1e-4), standardised
-    # (:func:`networks.prepare_spectrogram`); the observation itself is unchanged.
+    # times spectrogram_scale; our magnitudes are mostly far below 1, where log1p is linear, so the
+    # interaural level difference of a bin shrinks with its level. True: log(|STFT| + floor),
+    # standardised (:func:`networks.prepare_spectrogram`; spectrogram_scale is then unused); the
+    # observation itself is unchanged.
     spectrogram_log: bool = False
     # An auxiliary head on the GRU state that predicts where the goal is (cos, sin of its bearing and
     # log(1 + metres), :meth:`BatchedNavEnv.goal_vectors`): a dense, supervised signal at every step

@@ -253,14 +253,17 @@ def group_of(row: dict, by: str) -> str:
 def breakdown(rows: list[dict], by: str) -> list[dict]:
     """SR and SPL per group of episodes (:func:`group_of`), hardest group first: where an agent
     fails, e.g. which sound families make a heard split harder than an unheard one."""
+    if by not in BREAKDOWNS:
+        raise ValueError(f"breakdown by one of {BREAKDOWNS}, not {by!r}")
     groups: dict[str, list[dict]] = {}
     for row in rows:
         groups.setdefault(group_of(row, by), []).append(row)
     out = [{"group": name, **summarise(members)} for name, members in groups.items()]
-    return sorted(out, key=lambda g: (g["sr"]["mean"], g["group"]))
+    return sorted(out, key=lambda g: (g["sr"]["mean"], g["spl"]["mean"], g["group"]))
 
 
 def markdown_breakdown(groups: list[dict], by: str) -> str:
+    """One row per group of :func:`breakdown`: episodes, SR and SPL with their 95 % intervals."""
     lines = [f"| {by} | episodes | SR % | SPL % |", "|---|---|---|---|"]
     for g in groups:
         sr, spl = format_interval(g["sr"], 100.0), format_interval(g["spl"], 100.0)

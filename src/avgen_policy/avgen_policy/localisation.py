@@ -45,7 +45,8 @@ class Samples:
     phase: np.ndarray | None = None  # (N, 65, 26, 2) interaural coherence (real, imaginary)
 
     def inputs(self, features: str = "magnitude") -> torch.Tensor:
-        """(N, C, F, T) encoder input: the agent's magnitudes, the interaural coherence, or both."""
+        """(N, C, F, T) encoder input: the agent's magnitudes (as the default input or as the log
+        magnitudes of ``model.spectrogram_log``), the interaural coherence, or magnitudes and phase."""
         if features not in FEATURES:
             raise ValueError(f"features must be one of {FEATURES}, not {features!r}")
         # the magnitudes as the agents' encoder gets them (model.spectrogram_log off or on)

@@ -72,8 +72,9 @@ def prepare_depth(depth: torch.Tensor, max_depth: float) -> torch.Tensor:
 
 
 # model.spectrogram_log: log(|STFT| + LOG_FLOOR), centred and scaled by the mean and standard
-# deviation measured on 1,500 rendered train observations (train homes and sounds, seed 5).
-LOG_FLOOR = 1e-4  # about the quietest 30 % of the pooled bins sit below it
+# deviation of 1,500 rendered train observations (``localisation.render_samples("train", "train",
+# 1500, seed=5)``: -4.81 and 3.26).
+LOG_FLOOR = 1e-4  # about the quietest quarter of the pooled bins sit below it
 LOG_CENTRE, LOG_SPREAD = -4.8, 3.3
 
 

@@ -144,6 +144,10 @@ def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
         str(tmp_path / "oracle.json"),
         "--by",
         "family",
+        "--by",
+        "scene",
+        "--by",
+        "family",
     )
     assert r.returncode == 0, r.stderr
     result = json.loads((tmp_path / "oracle.json").read_text())
@@ -154,7 +158,8 @@ def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
     # --by family: the same episodes per sound family, in the printout and the .md beside the JSON
     families = result["by"]["family"]
     assert sum(g["episodes"] for g in families) == 3 and all(g["sr"]["mean"] == 1.0 for g in families)
-    assert "| family | episodes | SR % | SPL % |" in r.stdout
+    assert r.stdout.count("| family | episodes | SR % | SPL % |") == 1  # asked twice, given once
+    assert list(result["by"]) == ["family", "scene"] and sum(g["episodes"] for g in result["by"]["scene"]) == 3
     assert f"| {families[0]['group']} | {families[0]['episodes']} |" in (tmp_path / "oracle.md").read_text()
 
 

@@ -48,12 +48,27 @@ def test_log_input_keeps_the_interaural_level_difference_of_a_quiet_source():
     assert abs(float(edge[0, 0, 0, 0]) - (np.log(LOG_FLOOR) - LOG_CENTRE) / LOG_SPREAD) < 1e-6  # silence: the floor
 
 
-def test_a_policy_with_log_input_round_trips_and_acts(tmp_path):
+def test_a_policy_with_log_input_round_trips_and_encodes_log_magnitudes(tmp_path):
     cfg = load_config("av_wan", "cpu", {"model": {"spectrogram_log": True, "hidden": 32}})
     policy = build_policy(cfg)
     path = checkpoint.save(tmp_path / "log.pt", checkpoint.model_payload(policy, cfg))
     loaded, loaded_cfg, _ = checkpoint.load_policy(path)
     assert loaded_cfg.model.spectrogram_log is True
-    spec = _observation(np.random.default_rng(2).uniform(0, 1, (2, *cfg.model.spectrogram_shape, 2)))
+    m = cfg.model
+    spec = _observation(np.random.default_rng(2).uniform(0, 1, (2, *m.spectrogram_shape, 2)))
+    obs = {
+        "spectrogram": spec,
+        "occupancy": torch.zeros(2, 2, m.map_size, m.map_size),
+        "acoustic": torch.zeros(2, m.acoustic_crop, m.acoustic_crop),
+    }
     with torch.no_grad():
-        assert torch.isfinite(loaded.audio(prepare_spectrogram(spec, loaded_cfg.model))).all()
+        _, audio = loaded.encode(obs)  # the policy's own path from the observation
+        assert torch.allclose(audio, loaded.audio(prepare_spectrogram(spec, loaded_cfg.model)))
+        default_input = loaded.audio(prepare_spectrogram(spec, ModelConfig(hidden=32)))
+    assert torch.isfinite(audio).all() and not torch.allclose(audio, default_input)
+
+
+def test_the_shipped_models_keep_the_default_input():
+    """Their cards predate the key: they load with it off and act as they were evaluated."""
+    for name in ("av_nav", "av_wan", "av_gen"):
+        assert checkpoint.load_policy(name)[1].model.spectrogram_log is False

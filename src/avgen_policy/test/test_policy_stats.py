@@ -37,7 +37,7 @@ def test_breakdown_groups_by_family_hardest_first():
     assert [g["group"] for g in groups] == ["bell", "piano", "dog_bark"]
     assert [g["episodes"] for g in groups] == [1, 2, 1]
     assert groups[1]["sr"]["mean"] == 0.5 and groups[1]["spl"]["mean"] == 0.25
-    assert [g["group"] for g in breakdown(rows, "scene")] == ["h0", "h1"]  # ties by name
+    assert [g["group"] for g in breakdown(rows, "scene")] == ["h0", "h1"]  # equal SR and SPL: by name
     assert len(breakdown(rows, "sound")) == 4
     table = markdown_breakdown(groups, "family")
     assert table.splitlines()[0] == "| family | episodes | SR % | SPL % |"
@@ -49,5 +49,6 @@ def test_breakdown_refuses_an_unknown_grouping():
 
     from avgen_policy.evaluation import breakdown
 
-    with pytest.raises(ValueError, match="family"):
-        breakdown([_row("h0", "piano_1", 1)], "room")
+    for rows in ([_row("h0", "piano_1", 1)], []):
+        with pytest.raises(ValueError, match="family"):
+            breakdown(rows, "room")

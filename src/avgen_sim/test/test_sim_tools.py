@@ -25,7 +25,8 @@ def test_benchmark_prints_json_figures():
     assert figures["speedup"]["depth_ms"] == round(figures["reference"]["depth_ms"] / figures["depth_ms"], 2)
     # the acoustic map's chain per cold pose, stage by stage, on both paths
     for stage in ("brir", "folded_spectrum", "render", "intensity"):
-        assert figures[f"heard_chain_{stage}_ms"] > 0 and figures["reference"][f"heard_chain_{stage}_ms"] > 0
+        key = f"heard_chain_{stage}_ms"
+        assert figures[key] > 0 and figures["reference"][key] > 0 and figures["speedup"][key] > 0
 
 
 def test_show_scene_writes_a_png(tmp_path):

@@ -81,22 +81,31 @@ def bench_steps(library: SceneLibrary, envs: int, steps: int, cache: int, warmup
 
 
 def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, dict]:
-    """Median cold BRIR, per-source field, and the chain from a pose to the acoustic map's value
-    (every low-level step of a waypoint agent): BRIR, its folded spectrum (fold + FFT), the steady
-    render (spectral product + inverse FFT), the intensity; median ms per stage."""
+    """Median cold BRIR and per-source field; then, on a fresh model (cold again), the chain from
+    a pose to the acoustic map's value (every low-level step of a waypoint agent): BRIR, its folded
+    spectrum (fold + FFT), the steady render (spectral product + inverse FFT), the intensity;
+    median ms per stage."""
     times, fields = [], []
     chain: dict[str, list[float]] = {"brir": [], "folded_spectrum": [], "render": [], "intensity": []}
     samples = int(sounds.SAMPLE_RATE * sounds.CLIP_SECONDS)
+    bank = sounds.SoundBank()
     for ep in load_split("test_unheard")[:: max(1, 1000 // episodes)][:episodes]:
         res = resolve(ep, library)
         g = res.entry.graph
         model = BRIRModel(res.entry.scene)
         source = g.positions[res.goal_node]
-        clip = sounds.SoundBank().clip(ep.sound_id).astype(np.float64)
-        clip_f = fft_module().rfft(clip)
         t = time.perf_counter()
         model.acoustics.source_field(source)
         fields.append(time.perf_counter() - t)
+        for n in range(g.num_nodes):
+            for h in range(4):
+                t = time.perf_counter()
+                model.brir(source, g.positions[n], h * np.pi / 2)
+                times.append(time.perf_counter() - t)
+        model = BRIRModel(res.entry.scene)  # nothing cached: every pose's BRIR is cold again
+        model.acoustics.source_field(source)
+        clip = bank.clip(ep.sound_id).astype(np.float64)
+        clip_f = fft_module().rfft(clip)
         for n in range(g.num_nodes):
             for h in range(4):
                 t0 = time.perf_counter()
@@ -108,7 +117,6 @@ def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, dict
                 t3 = time.perf_counter()
                 intensity(heard)
                 t4 = time.perf_counter()
-                times.append(t1 - t0)
                 for stage, dt in zip(chain, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
                     chain[stage].append(dt)
     medians = {k: round(float(np.median(v) * 1e3), 3) for k, v in chain.items()}
