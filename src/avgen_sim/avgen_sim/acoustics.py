@@ -188,7 +188,9 @@ class AcousticScene:
         return ~segments_blocked(np.atleast_2d(a), np.atleast_2d(b), self.walls)
 
     # -- portal paths -------------------------------------------------------------------------
-    def _grid_graph(self) -> csr_matrix:
+    def grid_graph(self) -> csr_matrix:
+        """The free cells of the scene as a 16-connected graph (edge weights in metres), built on
+        first use: every source field is one Dijkstra search of it."""
         if self._graph is None:
             rows, cols = self.raster.shape
             free = ~self.blocked
@@ -245,7 +247,7 @@ class AcousticScene:
         cell = self._cell(source_xy)
         # The grid graph holds every edge both ways, so the directed search is the undirected one
         # (the same distances and predecessors) without scipy's per-call transpose of the graph.
-        graph = self._grid_graph()
+        graph = self.grid_graph()
         dist, pred = scipy_sparse().csgraph.dijkstra(graph, directed=True, indices=cell, return_predecessors=True)
         fld = _SourceField(dist.astype(np.float32), pred.astype(np.int32), cell)
         self._fields[key] = fld

@@ -17,7 +17,7 @@ def test_benchmark_prints_json_figures():
     result = run("benchmark", "--quick", "--envs", "8")
     assert result.returncode == 0, result.stderr
     figures = json.loads(result.stdout)
-    for key in ("steps_per_second", "depth_ms", "scene_build_ms", "steps_per_second_uncached"):
+    for key in ("steps_per_second", "depth_ms", "scene_build_ms", "steps_per_second_uncached", "grid_graph_ms"):
         assert figures[key] > 0
         assert figures["reference"][key] > 0  # the reference path measured in the same run
         assert figures["speedup"][key] > 0

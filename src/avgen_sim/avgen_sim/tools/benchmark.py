@@ -6,7 +6,8 @@
   depth cache has warmed up (random agents, ``--envs`` at once).
 - ``steps_per_second_uncached``: the same with every depth image rendered (cache of one image).
 - ``brir_ms_median``: one cold binaural RIR at a grid pose (every node and heading of test
-  episodes; the per-source path field, computed once per episode, is ``source_field_ms``).
+  episodes; the per-source path field, computed once per episode, is ``source_field_ms``, and
+  the grid graph it searches, built once per scene, ``grid_graph_ms``).
 - ``heard_chain_*_ms``: the same poses' chain to the acoustic map's value (every low-level step
   of a waypoint agent), median per stage: ``brir``, ``folded_spectrum`` (the BRIR folded onto one
   second and its FFT), ``render`` (spectral product and inverse FFT: the steady-state audio),
@@ -80,12 +81,12 @@ def bench_steps(library: SceneLibrary, envs: int, steps: int, cache: int, warmup
     return envs * steps / dt, env.depth_cache_stats
 
 
-def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, dict]:
-    """Median cold BRIR and per-source field; then, on a fresh model (cold again), the chain from
+def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, float, dict]:
+    """Median cold BRIR, per-source field and per-scene grid graph; then, on a fresh model (cold again), the chain from
     a pose to the acoustic map's value (every low-level step of a waypoint agent): BRIR, its folded
     spectrum (fold + FFT), the steady render (spectral product + inverse FFT), the intensity;
     median ms per stage."""
-    times, fields = [], []
+    times, fields, graphs = [], [], []
     chain: dict[str, list[float]] = {"brir": [], "folded_spectrum": [], "render": [], "intensity": []}
     samples = int(sounds.SAMPLE_RATE * sounds.CLIP_SECONDS)
     bank = sounds.SoundBank()
@@ -94,6 +95,9 @@ def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, dict
         g = res.entry.graph
         model = BRIRModel(res.entry.scene)
         source = g.positions[res.goal_node]
+        t = time.perf_counter()
+        model.acoustics.grid_graph()  # once per scene, shared by all its sources
+        graphs.append(time.perf_counter() - t)
         t = time.perf_counter()
         model.acoustics.source_field(source)
         fields.append(time.perf_counter() - t)
@@ -120,7 +124,7 @@ def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, dict
                 for stage, dt in zip(chain, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
                     chain[stage].append(dt)
     medians = {k: round(float(np.median(v) * 1e3), 3) for k, v in chain.items()}
-    return float(np.median(times) * 1e3), float(np.median(fields) * 1e3), medians
+    return float(np.median(times) * 1e3), float(np.median(fields) * 1e3), float(np.median(graphs) * 1e3), medians
 
 
 def bench_audio_steps(library: SceneLibrary, envs: int, steps: int) -> tuple[float, float]:
@@ -193,9 +197,10 @@ def _figures(library: SceneLibrary, args: argparse.Namespace) -> dict:
     result["depth_cache"] = stats
     sps_cold, _ = bench_steps(library, args.envs, max(5, steps // 10), 1, warmup=2)
     result["steps_per_second_uncached"] = round(sps_cold, 1)
-    brir_ms, field_ms, chain = bench_brir(library, 2 if args.quick else 8)
+    brir_ms, field_ms, graph_ms, chain = bench_brir(library, 2 if args.quick else 8)
     result["brir_ms_median"] = round(brir_ms, 3)
     result["source_field_ms"] = round(field_ms, 2)
+    result["grid_graph_ms"] = round(graph_ms, 2)
     for stage, ms in chain.items():  # one cold pose's acoustic-map value, stage by stage
         result[f"heard_chain_{stage}_ms"] = ms
     warm, cold = bench_audio_steps(library, args.envs, 20 if args.quick else 150)
