@@ -32,7 +32,7 @@ import numpy as np
 
 from avgen_sim import kernels, machine, sounds
 from avgen_sim.acoustics import BRIRModel
-from avgen_sim.audio import AudioRenderer, fft_module, folded_spectrum, render_steady
+from avgen_sim.audio import AudioRenderer
 from avgen_sim.cli import pin_to_one_core, tool
 from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import EpisodeSampler, load_split, resolve, scene_ids
@@ -82,14 +82,13 @@ def bench_steps(library: SceneLibrary, envs: int, steps: int, cache: int, warmup
 
 
 def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, float, dict]:
-    """Median cold BRIR, per-source field and per-scene grid graph; then, on a fresh model (cold again), the chain from
-    a pose to the acoustic map's value (every low-level step of a waypoint agent): BRIR, its folded
+    """Median cold BRIR, per-source field and per-scene grid graph; then, through a fresh
+    :class:`AudioRenderer` (cold again), the chain from a pose to the acoustic map's value (every
+    low-level step of a waypoint agent), one renderer call per stage: the BRIR, its folded
     spectrum (fold + FFT), the steady render (spectral product + inverse FFT), the intensity;
     median ms per stage."""
     times, fields, graphs = [], [], []
     chain: dict[str, list[float]] = {"brir": [], "folded_spectrum": [], "render": [], "intensity": []}
-    samples = int(sounds.SAMPLE_RATE * sounds.CLIP_SECONDS)
-    bank = sounds.SoundBank()
     for ep in load_split("test_unheard")[:: max(1, 1000 // episodes)][:episodes]:
         res = resolve(ep, library)
         g = res.entry.graph
@@ -106,18 +105,19 @@ def bench_brir(library: SceneLibrary, episodes: int) -> tuple[float, float, floa
                 t = time.perf_counter()
                 model.brir(source, g.positions[n], h * np.pi / 2)
                 times.append(time.perf_counter() - t)
-        model = BRIRModel(res.entry.scene)  # nothing cached: every pose's BRIR is cold again
-        model.acoustics.source_field(source)
-        clip = bank.clip(ep.sound_id).astype(np.float64)
-        clip_f = fft_module().rfft(clip)
+        renderer = AudioRenderer(brir_cache=4 * g.num_nodes, audio_cache=4 * g.num_nodes)
+        renderer.begin_episode(0, res)
+        goal = np.asarray(ep.goal, dtype=np.float64)  # the renderer's source: the cache keys match
+        renderer.model(res.entry).acoustics.source_field(goal)  # per episode, not per pose
         for n in range(g.num_nodes):
             for h in range(4):
+                xy, yaw = g.positions[n], h * np.pi / 2
                 t0 = time.perf_counter()
-                brir = model.brir(source, g.positions[n], h * np.pi / 2)
+                renderer.brir(res.entry, goal, xy, yaw)
                 t1 = time.perf_counter()
-                folded = folded_spectrum(brir.data, samples).astype(np.complex64)
+                renderer.folded(res.entry, goal, xy, yaw)  # the BRIR from the renderer's cache
                 t2 = time.perf_counter()
-                heard = render_steady(clip, None, 0, samples, (clip_f, folded))
+                heard = renderer.heard(0, xy, yaw, 0)  # the folded spectrum from its cache
                 t3 = time.perf_counter()
                 intensity(heard)
                 t4 = time.perf_counter()
