@@ -6,6 +6,7 @@
 - a configuration that fails says why, through the manager;
 - a transition the current state does not have is refused, and the node keeps running;
 - the manager sees heartbeats, and notices when they stop;
+- a destroyed node leaves the graph while its process runs on;
 - /diagnostics reports the state, the input rates and the warnings (dropped inputs);
 - a real node with ``autostart`` false waits for the manager; its ``--help`` lists every parameter
   with its description.
@@ -99,6 +100,8 @@ class World:
         return False
 
     def close(self) -> None:
+        if not self.context.ok():
+            return  # closed already
         self.executor.shutdown()
         self.talker.destroy_node()
         self.probe.destroy_node()
@@ -190,6 +193,36 @@ def test_diagnostics_report_state_input_rates_and_warnings(world: World) -> None
     assert warned.level == b"\x01" and "warnings" in warned.message  # WARN in the window of the bad inputs
     assert values(warned)["most frequent warning"] == "5 x input refused: it starts with '!'"
     assert values(warned)["state"] == "active"
+
+
+def test_a_destroyed_node_leaves_the_graph() -> None:
+    """rclpy's LifecycleNode keeps its rcl node alive in its state machine: without our
+    destroy_node, a node destroyed in a running process stays listed (with services nobody
+    answers) until the process exits, and every later `ros2 lifecycle get` waits on it."""
+    observer = rclpy.Context()
+    rclpy.init(context=observer)
+    watcher = Node("lc_watcher", context=observer)
+
+    def listed() -> bool:
+        return ("lc_talker", "/") in watcher.get_node_names_and_namespaces()
+
+    def wait(condition, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not condition() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        return condition()
+
+    w = World()
+    try:
+        assert wait(listed, 10.0), "the talker was never discovered"
+        w.manager.startup(10.0)
+        w.close()
+        assert wait(lambda: not listed(), 10.0), "the destroyed talker is still in the graph"
+        assert not any(s.startswith("/lc_talker/") for s, _ in watcher.get_service_names_and_types())
+    finally:
+        w.close()
+        watcher.destroy_node()
+        observer.try_shutdown()
 
 
 def test_a_node_without_autostart_waits_for_the_manager(tmp_path) -> None:

@@ -64,6 +64,10 @@ class _Managed(LifecycleNode):
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         return self._record("cleanup")
 
+    def destroy_node(self) -> None:
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()  # else the node stays in the graph (avgen_ros.lifecycle)
+
 
 class Peer(SpunPeer):
     def __init__(self) -> None:

@@ -306,6 +306,10 @@ class LifecycleNode(RclpyLifecycleNode):
         if self._faults is not None:  # on stderr: the context may be shut down already
             print(f"{self.get_name()}: {faults.ENV}: {self._faults.summary()}", file=sys.stderr, flush=True)
         super().destroy_node()
+        # rclpy's LifecycleNode leaves its state machine alive, and the machine holds the rcl node:
+        # the node (and its lifecycle services) then stay in the ROS graph until the process
+        # exits, and `ros2 lifecycle get` waits on a node nobody answers for (Jazzy's rclpy).
+        self._state_machine.destroy_when_not_in_use()
 
     # -- diagnostics ------------------------------------------------------------------------------
     def _report(self) -> None:
