@@ -33,6 +33,8 @@ from avgen_sim.world import SceneLibrary
 
 REFERENCE_AGENTS = ("random", "oracle", "waypoint_oracle", "goal_greedy")
 BREAKDOWNS = ("family", "sound", "scene")  # what ``breakdown`` groups episodes by
+OUTCOMES = ("success", "wrong_stop", "step_limit")  # how an episode ends (``outcome_of``)
+NEAR_MISS_M = 1.0  # a failure this close to the goal (one node of the 1 m grid) is a near miss
 
 
 def _row(ep: Episode, metrics: dict, decisions: int, actions: Sequence[int] = ()) -> dict:
@@ -260,6 +262,49 @@ def breakdown(rows: list[dict], by: str) -> list[dict]:
         groups.setdefault(group_of(row, by), []).append(row)
     out = [{"group": name, **summarise(members)} for name, members in groups.items()]
     return sorted(out, key=lambda g: (g["sr"]["mean"], g["spl"]["mean"], g["group"]))
+
+
+def outcome_of(row: dict) -> str:
+    """How one episode ended: found, a STOP elsewhere (``wrong_stop``), or the step limit. The
+    low-level actions (``_row``) end in a STOP (0) exactly when the agent stopped."""
+    if row["success"]:
+        return "success"
+    if "actions" not in row:
+        raise ValueError(f"episode {row.get('episode_id', '?')}: no 'actions' (rows of evaluate --json have them)")
+    return "wrong_stop" if row["actions"].endswith("0") else "step_limit"
+
+
+def outcomes(rows: list[dict]) -> dict:
+    """Episodes per outcome; for the two failures also the median distance to the goal at the end
+    and the near misses (at most NEAR_MISS_M away): where a better STOP, not a better search, was
+    missing."""
+    out: dict[str, dict] = {}
+    for name in OUTCOMES:
+        ended = [r["distance_to_goal"] for r in rows if outcome_of(r) == name]
+        entry: dict = {"episodes": len(ended)}
+        if name != "success":
+            entry["distance_median"] = float(np.median(ended)) if ended else None
+            entry["near_misses"] = sum(d <= NEAR_MISS_M + 1e-9 for d in ended)
+        out[name] = entry
+    return out
+
+
+def outcomes_line(o: dict) -> str:
+    """The outcomes in one line under the results table."""
+
+    def failure(name: str, label: str) -> str:
+        f = o[name]
+        if not f["episodes"]:
+            return f"0 {label}"
+        return (
+            f"{f['episodes']} {label} (median {f['distance_median']:.1f} m from the goal, "
+            f"{f['near_misses']} within {NEAR_MISS_M:g} m)"
+        )
+
+    return (
+        f"outcomes: {o['success']['episodes']} found; {failure('wrong_stop', 'wrong STOPs')}; "
+        f"{failure('step_limit', 'at the step limit')}"
+    )
 
 
 def markdown_breakdown(groups: list[dict], by: str) -> str:

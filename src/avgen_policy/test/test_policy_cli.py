@@ -155,6 +155,8 @@ def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
     lo, hi = result["sr"]["ci95"]
     assert 0.0 < lo < 1.0 and hi == 1.0
     assert "| oracle | test_unheard | 3 |" in r.stdout
+    assert result["outcomes"]["success"] == {"episodes": 3}  # the oracle always stops on the goal
+    assert "outcomes: 3 found; 0 wrong STOPs; 0 at the step limit" in r.stdout
     # --by family: the same episodes per sound family, in the printout and the .md beside the JSON
     families = result["by"]["family"]
     assert sum(g["episodes"] for g in families) == 3 and all(g["sr"]["mean"] == 1.0 for g in families)
@@ -191,9 +193,11 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     for split in ("test_unheard", "test_heard"):
         m = card["evaluation"][split]
         assert m["episodes"] == 2 and 0.0 <= m["sr"]["ci95"][0] <= m["sr"]["mean"] <= m["sr"]["ci95"][1]
+        assert sum(o["episodes"] for o in m["outcomes"].values()) == 2  # found, wrong STOP, step limit
     assert card["commands"][0] == "ros2 run avgen_policy train --config av_wan --out somewhere"
     md = (tmp_path / "tiny.md").read_text()
     assert "| test_unheard | 2 |" in md
+    assert md.count("How the episodes ended:") == 1 and "\n- test_heard: " in md and " at the step limit" in md
     assert (
         "- PPO: 8 envs x 32 steps per update and process, 2 process(es) (DD-PPO), 4 epochs x 4 minibatches, "
         "lr 0.0007 and clip 0.2" in md

@@ -52,3 +52,35 @@ def test_breakdown_refuses_an_unknown_grouping():
     for rows in ([_row("h0", "piano_1", 1)], []):
         with pytest.raises(ValueError, match="family"):
             breakdown(rows, "room")
+
+
+def test_outcomes_tell_wrong_stops_from_the_step_limit_and_count_near_misses():
+    """evaluate's outcomes line: a failure whose actions end in STOP (0) is a wrong STOP, any
+    other failure ran into the step limit; near misses end within 1 m of the goal."""
+    import pytest
+
+    from avgen_policy.evaluation import outcome_of, outcomes, outcomes_line
+
+    def ended(success: int, actions: str, distance: float) -> dict:
+        return {"success": success, "actions": actions, "distance_to_goal": distance}
+
+    rows = [
+        ended(1, "1110", 0.0),
+        ended(0, "110", 1.0),  # one node short
+        ended(0, "1210", 3.0),
+        ended(0, "1212", 0.0),  # stood on the goal, never stopped
+        ended(0, "3131", 2.0),
+        ended(0, "1111", 7.0),
+    ]
+    assert [outcome_of(r) for r in rows[:3]] == ["success", "wrong_stop", "wrong_stop"]
+    o = outcomes(rows)
+    assert o["success"] == {"episodes": 1}
+    assert o["wrong_stop"] == {"episodes": 2, "distance_median": 2.0, "near_misses": 1}
+    assert o["step_limit"] == {"episodes": 3, "distance_median": 2.0, "near_misses": 1}
+    assert outcomes_line(o) == (
+        "outcomes: 1 found; 2 wrong STOPs (median 2.0 m from the goal, 1 within 1 m); "
+        "3 at the step limit (median 2.0 m from the goal, 1 within 1 m)"
+    )
+    assert outcomes_line(outcomes(rows[:1])) == "outcomes: 1 found; 0 wrong STOPs; 0 at the step limit"
+    with pytest.raises(ValueError, match="no 'actions'"):
+        outcomes([{"episode_id": "x/1", "success": 0, "distance_to_goal": 2.0}])

@@ -18,7 +18,9 @@ driven by the geodesic waypoint oracle; goal_greedy, the same pipeline walking t
 nearest the true goal in a straight line). --goal-greedy makes a checkpoint with a goal head
 (model.goal_head) walk toward where its head says the sound is, instead of following its actor:
 how well it localises the sound. Several --checkpoint files act as one seed ensemble (their
-log-probabilities averaged, as ship_model ships several --run). Prints a Markdown table; --json
+log-probabilities averaged, as ship_model ships several --run). Prints a Markdown table and how
+the episodes ended (found, a wrong STOP, the step limit; for the failures the median distance to
+the goal and how many ended within 1 m of it); --json
 writes the summary and per-episode rows (and a .md table beside it); --by family|sound|scene adds
 SR and SPL per group, hardest first; --pictures K draws the trajectories of the first K episodes.
 """
@@ -42,6 +44,8 @@ from avgen_policy.evaluation import (
     evaluate,
     markdown_breakdown,
     markdown_table,
+    outcomes,
+    outcomes_line,
     report,
     with_sounds,
 )
@@ -180,7 +184,8 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
     result["nproc"] = nproc
     result["kernels"] = kernels.mode()
     result["machine"] = machine.describe()
-    table = markdown_table([result])
+    result["outcomes"] = outcomes(rows)
+    table = markdown_table([result]) + "\n\n" + outcomes_line(result["outcomes"])
     for by in dict.fromkeys(args.by or []):  # each once, in the order given
         result.setdefault("by", {})[by] = breakdown(rows, by)
         table += "\n\n" + markdown_breakdown(result["by"][by], by)

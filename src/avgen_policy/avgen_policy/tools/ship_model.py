@@ -43,6 +43,7 @@ from pathlib import Path
 
 from avgen_common.config import flat_values, to_dict
 from avgen_policy import checkpoint, curves
+from avgen_policy.evaluation import outcomes_line
 from avgen_policy.stats import format_interval
 from avgen_policy.tools import evaluate as evaluate_tool
 from avgen_sim import machine
@@ -242,6 +243,10 @@ def markdown(card: dict) -> str:
     lines += ["", "95 % intervals: Wilson for SR, bootstrap for the others."]
     if card.get("evaluated_at"):
         lines[-1] += f" Evaluated {card['evaluated_at']} on {card['evaluation_machine']}."
+    ended = [(split, m["outcomes"]) for split, m in card["evaluation"].items() if m.get("outcomes")]
+    if ended:
+        lines += ["", "How the episodes ended:", ""]
+        lines += [f"- {split}: {outcomes_line(o).removeprefix('outcomes: ')}" for split, o in ended]
     if card.get("departures"):
         lines += [
             "",
@@ -530,7 +535,7 @@ def evaluate_splits(model_path: Path, episodes: int, nproc: int) -> dict:
             if rc:
                 raise AvgenError(f"evaluating {model_path} on {split} failed (exit {rc})")
             result = json.loads(out.read_text())
-            keep = ("episodes", "sr", "spl", "sna", "soft_spl", "distance_to_goal", "wall_s")
+            keep = ("episodes", "sr", "spl", "sna", "soft_spl", "distance_to_goal", "wall_s", "outcomes")
             evaluation[split] = {k: result[k] for k in keep if k in result}
     return evaluation
 
