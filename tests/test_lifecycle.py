@@ -81,6 +81,7 @@ class World:
         self.executor.add_node(self.talker)
         self.executor.add_node(self.probe)
         self.heard: list[str] = []
+        self.closed = False
         self.probe.create_subscription(String, "/lc_test/out", lambda m: self.heard.append(m.data), qos.COMMAND)
         self.say = self.probe.create_publisher(String, "/lc_test/in", qos.COMMAND)
         self.manager = LifecycleManager(
@@ -100,8 +101,9 @@ class World:
         return False
 
     def close(self) -> None:
-        if not self.context.ok():
-            return  # closed already
+        if self.closed:
+            return
+        self.closed = True
         self.executor.shutdown()
         self.talker.destroy_node()
         self.probe.destroy_node()
@@ -218,6 +220,7 @@ def test_a_destroyed_node_leaves_the_graph() -> None:
         w.manager.startup(10.0)
         w.close()
         assert wait(lambda: not listed(), 10.0), "the destroyed talker is still in the graph"
+        assert w.talker.state_id == State.PRIMARY_STATE_FINALIZED and not w.talker.is_active  # no crash
         assert not any(s.startswith("/lc_talker/") for s, _ in watcher.get_service_names_and_types())
     finally:
         w.close()

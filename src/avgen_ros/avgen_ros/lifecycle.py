@@ -101,6 +101,7 @@ class LifecycleNode(RclpyLifecycleNode):
             ).value
         )
         self._made: list[tuple[Callable[[Any], Any], Any]] = []  # (destroy, entity) of activate()
+        self._destroyed = False  # destroy_node has run: the state machine is gone
         self._lifecycle_pubs: list = []
         self._failure = ""
         self._sequence = 0
@@ -211,6 +212,9 @@ class LifecycleNode(RclpyLifecycleNode):
 
     @property
     def state_id(self) -> int:
+        """The current primary or transition state; finalized once the node is destroyed."""
+        if self._destroyed:
+            return State.PRIMARY_STATE_FINALIZED
         return int(self._state_machine.current_state[0])
 
     @property
@@ -305,11 +309,15 @@ class LifecycleNode(RclpyLifecycleNode):
     def destroy_node(self) -> None:
         if self._faults is not None:  # on stderr: the context may be shut down already
             print(f"{self.get_name()}: {faults.ENV}: {self._faults.summary()}", file=sys.stderr, flush=True)
-        super().destroy_node()
-        # rclpy's LifecycleNode leaves its state machine alive, and the machine holds the rcl node:
-        # the node (and its lifecycle services) then stay in the ROS graph until the process
-        # exits, and `ros2 lifecycle get` waits on a node nobody answers for (Jazzy's rclpy).
-        self._state_machine.destroy_when_not_in_use()
+        try:
+            super().destroy_node()
+        finally:
+            # rclpy's LifecycleNode leaves its state machine alive, and the machine holds the rcl
+            # node: the node (and its lifecycle services) then stay in the ROS graph until the
+            # process exits, and `ros2 lifecycle get` waits on a node nobody answers for (Jazzy's
+            # rclpy). Once it is destroyed, reading its state would dereference a null pointer.
+            self._destroyed = True
+            self._state_machine.destroy_when_not_in_use()
 
     # -- diagnostics ------------------------------------------------------------------------------
     def _report(self) -> None:
