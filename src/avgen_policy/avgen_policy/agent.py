@@ -1,7 +1,8 @@
 """A policy acting: tensors in, actions out, the GRU state carried and reset per episode.
 
-One class for training rollouts (sampling), evaluation (deterministic for AV-WaN / AV-GeN,
-sampling for AV-NAV, as SoundSpaces evaluates) and the policy node.
+One class for training rollouts (sampling), evaluation and the policy node. Outside training
+AV-NAV samples, as SoundSpaces evaluates; AV-WaN / AV-GeN take the argmax or sample at their
+model's low ``act_temperature`` (:func:`acting`).
 """
 
 from __future__ import annotations
@@ -23,9 +24,19 @@ def device_of(policy: torch.nn.Module) -> torch.device:
 
 
 class Agent:
-    def __init__(self, policy: RecurrentPolicy, num_envs: int, deterministic: bool = False, seed: int = 0) -> None:
+    def __init__(
+        self,
+        policy: RecurrentPolicy,
+        num_envs: int,
+        deterministic: bool = False,
+        seed: int = 0,
+        temperature: float = 1.0,
+    ) -> None:
+        if not temperature > 0.0:
+            raise ValueError(f"temperature must be positive (deterministic=True is the argmax), got {temperature}")
         self.policy = policy
         self.deterministic = deterministic
+        self.temperature = float(temperature)
         self.generator = torch.Generator().manual_seed(seed)
         self.reset(num_envs)
 
@@ -43,7 +54,7 @@ class Agent:
         """Actions, their log-probabilities and the values for a batch of observations."""
         logits, values, self.state, _ = self.policy(to_tensors(obs, self.device), self.state, self.masks)
         self.masks = torch.ones_like(self.masks)
-        dist = Categorical(logits=logits)
+        dist = Categorical(logits=logits if self.temperature == 1.0 else logits / self.temperature)
         if self.deterministic:
             actions = logits.argmax(dim=-1)
         else:  # the draws come from a CPU generator: the same actions on any device
@@ -51,3 +62,15 @@ class Agent:
             cdf = dist.probs.cumsum(dim=-1)
             actions = (u[:, None] > cdf).sum(dim=-1).clamp_max(logits.shape[-1] - 1)
         return actions.cpu().numpy(), dist.log_prob(actions).cpu().numpy(), values.cpu().numpy()
+
+
+def acting(config, temperature: float | None = None) -> dict:
+    """How an agent of ``config`` acts outside training, as keyword arguments of :class:`Agent`:
+    AV-NAV samples at 1; a waypoint agent takes the argmax, or samples at ``temperature``
+    (default: the model's ``model.act_temperature``; 0 is the argmax)."""
+    if config.agent == "av_nav":
+        return {"deterministic": False, "temperature": 1.0}
+    t = config.model.act_temperature if temperature is None else float(temperature)
+    if not t >= 0.0:
+        raise ValueError(f"temperature must be 0 (the argmax) or positive, got {t}")
+    return {"deterministic": True, "temperature": 1.0} if t == 0.0 else {"deterministic": False, "temperature": t}

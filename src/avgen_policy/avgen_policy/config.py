@@ -47,6 +47,15 @@ class ModelConfig:
     # log(1 + metres), :meth:`BatchedNavEnv.goal_vectors`): a dense, supervised signal at every step
     # that makes the memory localise the sound over steps (cpu recipe; the thesis has none).
     goal_head: bool = False
+    # How a waypoint agent picks its waypoint when it acts (evaluate, policy_node; training rollouts
+    # always sample at 1): 0 the argmax of the masked logits; T > 0 draws from softmax(logits / T).
+    # A deterministic recurrent policy falls into loops (round the goal, without the STOP); a
+    # low temperature breaks them (docs/presets.md). AV-NAV always samples at 1, as the thesis.
+    act_temperature: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.act_temperature >= 0.0:
+            raise ValueError(f"act_temperature must be 0 (the argmax) or positive, got {self.act_temperature}")
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,9 @@ waypoint oracle (:meth:`WaypointEnv.oracle_targets`), the ceiling of a waypoint 
 ``goal_greedy``, the same pipeline walking to the waypoint nearest the true goal in a straight
 line (the ceiling of an agent that localises the sound and then walks toward it).
 
-AV-WaN and AV-GeN act deterministically (argmax over the masked waypoints), AV-NAV samples, as
-SoundSpaces evaluates. Episodes run in parallel environments; an environment that finishes takes
+AV-WaN and AV-GeN take the argmax over the masked waypoints, or sample at their model's low
+``model.act_temperature`` (:func:`avgen_policy.agent.acting`); AV-NAV samples, as SoundSpaces
+evaluates. Episodes run in parallel environments; an environment that finishes takes
 the next episode, so results do not depend on the number of environments.
 """
 
@@ -20,7 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from avgen_policy.agent import Agent
+from avgen_policy.agent import Agent, acting
 from avgen_policy.builders import build_env, build_library
 from avgen_policy.checkpoint import CheckpointError, load_policy
 from avgen_policy.config import AgentConfig
@@ -33,7 +34,8 @@ from avgen_sim.world import SceneLibrary
 
 REFERENCE_AGENTS = ("random", "oracle", "waypoint_oracle", "goal_greedy")
 BREAKDOWNS = ("family", "sound", "scene")  # what ``breakdown`` groups episodes by
-OUTCOMES = ("success", "wrong_stop", "step_limit")  # how an episode ends (``outcome_of``)
+# How an episode ends (``outcome_of``), in the words of the stack's EpisodeStatus reasons.
+OUTCOMES = ("success", "wrong_stop", "max_steps")
 NEAR_MISS_M = 1.0  # a failure this close to the goal (one node of the 1 m grid) is a near miss
 
 
@@ -81,6 +83,8 @@ def _loop(
     E = env.num_envs
     queue = list(range(len(episodes)))
     slot_episode = [-1] * E
+    core = getattr(env, "core", env)  # a WaypointEnv's BatchedNavEnv, or the core itself
+    slot_goal = [-1] * E  # the goal node of each slot's episode, read when it starts
     decisions = np.zeros(E, dtype=np.int64)
     rows: dict[int, dict] = {}
     trajectories: dict[str, list[int]] = {}
@@ -90,6 +94,7 @@ def _loop(
             i = queue.pop(0)
             reset_one(e, episodes[i])
             slot_episode[e], active[e] = i, True
+            slot_goal[e] = core.resolved[e].goal_node
             if on_start:
                 on_start(e)
     obs = None
@@ -103,14 +108,17 @@ def _loop(
         finished = [e for e in range(E) if active[e] and e in info.get("metrics", {})]
         for e in finished:
             ep = episodes[slot_episode[e]]
-            rows[slot_episode[e]] = _row(ep, info["metrics"][e], decisions[e], info.get("actions", {}).get(e, ()))
+            row = _row(ep, info["metrics"][e], decisions[e], info.get("actions", {}).get(e, ()))
             trajectories[ep.episode_id] = list(info["trajectory"][e])
+            row["reached_goal"] = slot_goal[e] in trajectories[ep.episode_id]  # stood on it, stopped or not
+            rows[slot_episode[e]] = row
             decisions[e] = 0
             bar.update(1)
             if queue:
                 i = queue.pop(0)
                 reset_one(e, episodes[i])
                 slot_episode[e] = i
+                slot_goal[e] = core.resolved[e].goal_node
                 if on_start:
                     on_start(e)
             else:
@@ -154,6 +162,7 @@ def evaluate(
     device: str = "cpu",
     goal_greedy: bool = False,
     forget_at: Sequence[int] = (),
+    temperature: float | None = None,
 ) -> tuple[list[dict], dict, str]:
     """Per-episode rows, trajectories (node ids per episode) and the agent kind of ``spec``:
     a checkpoint file, a shipped model name, ``random`` or ``oracle``. A loaded checkpoint's
@@ -162,7 +171,9 @@ def evaluate(
     (:meth:`WaypointEnv.goal_greedy_waypoints`) instead of following its actor: how well the
     network localises the sound, apart from how it chooses. ``forget_at``: decisions (counted
     from 0 over the run, one env) before which the agent's memory is cleared, as it is for a
-    policy_node restarted mid-episode: what the policy does from that state (the fault tests)."""
+    policy_node restarted mid-episode: what the policy does from that state (the fault tests).
+    ``temperature``: how a waypoint agent picks its waypoints, instead of its model's
+    ``act_temperature`` (0: the argmax)."""
     if not episodes:
         raise ValueError("no episodes to evaluate")
     if spec in ("random", "oracle"):
@@ -184,7 +195,7 @@ def evaluate(
         raise CheckpointError(
             f"{spec}: goal-greedy evaluation needs a waypoint agent with a goal head (model.goal_head)"
         )
-    agent = Agent(policy, n, deterministic=config.agent != "av_nav", seed=seed)
+    agent = Agent(policy, n, seed=seed, **acting(config, temperature))
     state = {"obs": None, "decisions": 0}
     if forget_at and n != 1:
         raise ValueError("forget_at needs num_envs=1")
@@ -265,19 +276,20 @@ def breakdown(rows: list[dict], by: str) -> list[dict]:
 
 
 def outcome_of(row: dict) -> str:
-    """How one episode ended: found, a STOP elsewhere (``wrong_stop``), or the step limit. The
-    low-level actions (``_row``) end in a STOP (0) exactly when the agent stopped."""
+    """How one episode ended: found, a STOP elsewhere (``wrong_stop``), or the step limit
+    (``max_steps``). The low-level actions (``_row``) end in a STOP (0) exactly when the agent
+    stopped: a STOP on the last step ends the episode before the limit does."""
     if row["success"]:
         return "success"
     if "actions" not in row:
         raise ValueError(f"episode {row.get('episode_id', '?')}: no 'actions' (rows of evaluate --json have them)")
-    return "wrong_stop" if row["actions"].endswith("0") else "step_limit"
+    return "wrong_stop" if row["actions"].endswith("0") else "max_steps"
 
 
 def outcomes(rows: list[dict]) -> dict:
-    """Episodes per outcome; for the two failures also the median distance to the goal at the end
-    and the near misses (at most NEAR_MISS_M away): where a better STOP, not a better search, was
-    missing."""
+    """Episodes per outcome; for the two failures also the median distance to the goal at the end,
+    the near misses (at most NEAR_MISS_M away) and the episodes that stood on the goal node at
+    some step without stopping there: where a better STOP, not a better search, was missing."""
     out: dict[str, dict] = {}
     for name in OUTCOMES:
         ended = [r["distance_to_goal"] for r in rows if outcome_of(r) == name]
@@ -285,6 +297,9 @@ def outcomes(rows: list[dict]) -> dict:
         if name != "success":
             entry["distance_median"] = float(np.median(ended)) if ended else None
             entry["near_misses"] = sum(d <= NEAR_MISS_M + 1e-9 for d in ended)
+            reached = [r.get("reached_goal") for r in rows if outcome_of(r) == name]
+            # rows of older JSON files lack the flag: no count rather than a wrong one
+            entry["reached_goal"] = sum(map(bool, reached)) if None not in reached else None
         out[name] = entry
     return out
 
@@ -296,14 +311,15 @@ def outcomes_line(o: dict) -> str:
         f = o[name]
         if not f["episodes"]:
             return f"0 {label}"
+        passed = "" if f.get("reached_goal") is None else f", {f['reached_goal']} stood on it"
         return (
             f"{f['episodes']} {label} (median {f['distance_median']:.1f} m from the goal, "
-            f"{f['near_misses']} within {NEAR_MISS_M:g} m)"
+            f"{f['near_misses']} within {NEAR_MISS_M:g} m{passed})"
         )
 
     return (
         f"outcomes: {o['success']['episodes']} found; {failure('wrong_stop', 'wrong STOPs')}; "
-        f"{failure('step_limit', 'at the step limit')}"
+        f"{failure('max_steps', 'at the step limit')}"
     )
 
 

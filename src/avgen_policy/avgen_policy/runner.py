@@ -15,7 +15,7 @@ import numpy as np
 from avgen_perception.acoustic_map import AcousticMap, AcousticMapConfig
 from avgen_perception.occupancy import OccupancyMap
 from avgen_planner.planner import STOP_INDEX, waypoint_offset, waypoint_position
-from avgen_policy.agent import Agent
+from avgen_policy.agent import Agent, acting
 from avgen_policy.checkpoint import load_policy
 from avgen_policy.waypoint_env import pool_max
 from avgen_sim.features import spectrogram
@@ -34,14 +34,14 @@ class PolicyRunner:
         self.policy, self.config, _ = load_policy(checkpoint, device=device)
         self.kind = self.config.agent
         self.waypoints = self.kind != "av_nav"
-        self.agent = Agent(self.policy, 1, deterministic=self.waypoints, seed=seed)
+        self.agent = Agent(self.policy, 1, seed=seed, **acting(self.config))
         self.seed = seed
         self.episode: str | None = None
 
     def new_episode(self, episode_id: str) -> None:
         """Reset the GRU state (and AV-NAV's sampling stream) for a new episode."""
         self.episode = episode_id
-        self.agent = Agent(self.policy, 1, deterministic=self.waypoints, seed=self.seed)
+        self.agent = Agent(self.policy, 1, seed=self.seed, **acting(self.config))
 
     def observation(
         self,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -156,6 +157,7 @@ def test_evaluate_reference_agent_writes_json(tmp_path: Path) -> None:
     assert 0.0 < lo < 1.0 and hi == 1.0
     assert "| oracle | test_unheard | 3 |" in r.stdout
     assert result["outcomes"]["success"] == {"episodes": 3}  # the oracle always stops on the goal
+    assert all(row["reached_goal"] for row in result["rows"])
     assert "outcomes: 3 found; 0 wrong STOPs; 0 at the step limit" in r.stdout
     # --by family: the same episodes per sound family, in the printout and the .md beside the JSON
     families = result["by"]["family"]
@@ -182,12 +184,18 @@ def test_evaluate_in_two_processes_gives_the_same_rows_and_exits_cleanly(tmp_pat
 
 def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) -> None:
     (av_wan_run / "command.txt").write_text("ros2 run avgen_policy train --config av_wan --out somewhere\n")
-    r = run("ship_model", "--run", str(av_wan_run), "--name", "tiny", "--episodes", "2", "--out", str(tmp_path))
+    r = run(
+        "ship_model", "--run", str(av_wan_run), "--name", "tiny", "--episodes", "2", "--out", str(tmp_path),
+        "--act-temperature", "0.3",
+    )  # fmt: skip
     assert r.returncode == 0, r.stderr
     import torch
 
     data = torch.load(tmp_path / "tiny.pt", weights_only=True)
     assert set(data) >= {"agent", "config", "model", "provenance"} and "optimizer" not in data
+    # --act-temperature: the shipped file samples its waypoints at 0.3, and its card says so
+    assert data["config"]["model"]["act_temperature"] == 0.3
+    assert checkpoint.load(str(tmp_path / "tiny.pt"))[1].model.act_temperature == 0.3
     card = json.loads((tmp_path / "tiny.json").read_text())
     assert card["agent"] == "av_wan" and card["config"]["name"] == "av_wan"
     for split in ("test_unheard", "test_heard"):
@@ -195,9 +203,21 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
         assert m["episodes"] == 2 and 0.0 <= m["sr"]["ci95"][0] <= m["sr"]["mean"] <= m["sr"]["ci95"][1]
         assert sum(o["episodes"] for o in m["outcomes"].values()) == 2  # found, wrong STOP, step limit
     assert card["commands"][0] == "ros2 run avgen_policy train --config av_wan --out somewhere"
+    assert (
+        card["config"]["model"]["act_temperature"] == 0.3 and "model.act_temperature: 0.0 -> 0.3" in card["departures"]
+    )
+    assert any(
+        c.startswith("ros2 run avgen_policy ship_model ") and c.endswith(" --act-temperature 0.3")
+        for c in card["commands"]
+    )
     md = (tmp_path / "tiny.md").read_text()
     assert "| test_unheard | 2 |" in md
-    assert md.count("How the episodes ended:") == 1 and "\n- test_heard: " in md and " at the step limit" in md
+    assert md.count("How the episodes ended:") == 1
+    for split in ("test_unheard", "test_heard"):  # the two episodes of each split, counted once
+        o = card["evaluation"][split]["outcomes"]
+        ended = re.search(rf"^- {split}: (\d+) found; (\d+) wrong STOPs.*; (\d+) at the step limit", md, re.M)
+        assert ended, md
+        assert [int(n) for n in ended.groups()] == [o[k]["episodes"] for k in ("success", "wrong_stop", "max_steps")]
     assert (
         "- PPO: 8 envs x 32 steps per update and process, 2 process(es) (DD-PPO), 4 epochs x 4 minibatches, "
         "lr 0.0007 and clip 0.2" in md

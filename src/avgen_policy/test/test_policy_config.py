@@ -85,6 +85,7 @@ def test_a_partial_augment_section_does_not_turn_the_thesis_augmentation_on():
         ({"env": {"max_geodesic": 12.0, "min_geodesic": 12.0}}, r"max_geodesic \(12\.0\) must exceed min_geodesic"),
         ({"imitation": {"beta_start": 2.0}}, r"imitation\.beta_start must be in 0\.\.1"),
         ({"env": {"min_geodesic": -1.0}}, r"min_geodesic must be at least 0"),
+        ({"model": {"act_temperature": -0.3}}, r"act_temperature must be 0 \(the argmax\) or positive"),
     ],
 )
 def test_bad_config_values_fail_early_naming_the_key(overrides, message):
@@ -165,3 +166,46 @@ def test_reading_a_config_and_refusing_bad_arguments_do_not_import_torch():
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "False", "reading a config or refusing a bad one imported torch"
     assert "unknown config 'av_gem'" in r.stderr
+
+
+def test_how_each_agent_acts_outside_training():
+    """acting(): AV-NAV samples at 1 whatever its model says; a waypoint agent takes the argmax at
+    act_temperature 0 (the default) and samples at a positive one; an override wins; a negative
+    temperature is refused. The Agent draws from softmax(logits / T): a low T nearly always
+    picks the argmax, T = 1 spreads over the waypoints, and the same seed draws the same."""
+    import torch
+
+    from avgen_policy.agent import Agent, acting
+
+    nav, gen = load_config("av_nav", "cpu"), load_config("av_gen", "cpu")
+    cold = load_config("av_gen", "cpu", {"model": {"act_temperature": 0.3}})
+    assert acting(nav) == acting(nav, 0.0) == {"deterministic": False, "temperature": 1.0}
+    assert acting(gen) == {"deterministic": True, "temperature": 1.0}
+    assert acting(cold) == {"deterministic": False, "temperature": 0.3}
+    assert acting(cold, 0.0) == acting(gen) and acting(gen, 0.5) == {"deterministic": False, "temperature": 0.5}
+    with pytest.raises(ValueError, match="temperature must be 0"):
+        acting(gen, -1.0)
+    with pytest.raises(ValueError, match="temperature must be positive"):
+        Agent(None, 1, temperature=0.0)
+
+    logits = torch.log_softmax(torch.tensor([[2.0, 1.0, 0.5, 0.0]]).repeat(400, 1), dim=-1)
+
+    class Fixed(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+
+        def initial_state(self, n: int) -> torch.Tensor:
+            return torch.zeros(n, 1)
+
+        def forward(self, obs, state, masks):
+            return logits, torch.zeros(len(logits)), state, None
+
+    def draws(temperature: float, seed: int = 0):
+        agent = Agent(Fixed(), 400, seed=seed, temperature=temperature)
+        return agent.act({})[0]
+
+    assert (draws(0.05) == 0).mean() > 0.99
+    assert 0.4 < (draws(1.0) == 0).mean() < 0.7  # softmax([2, 1, 0.5, 0]) puts 0.57 on the first
+    assert (draws(0.3) == 0).mean() > (draws(1.0) == 0).mean()
+    assert (draws(0.3, seed=4) == draws(0.3, seed=4)).all()

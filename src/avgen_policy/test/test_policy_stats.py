@@ -56,31 +56,65 @@ def test_breakdown_refuses_an_unknown_grouping():
 
 def test_outcomes_tell_wrong_stops_from_the_step_limit_and_count_near_misses():
     """evaluate's outcomes line: a failure whose actions end in STOP (0) is a wrong STOP, any
-    other failure ran into the step limit; near misses end within 1 m of the goal."""
+    other failure ran into the step limit; near misses end within 1 m of the goal; the episodes
+    that stood on the goal node without stopping there are counted (rows of older files, without
+    the flag, give no count)."""
     import pytest
 
     from avgen_policy.evaluation import outcome_of, outcomes, outcomes_line
 
-    def ended(success: int, actions: str, distance: float) -> dict:
-        return {"success": success, "actions": actions, "distance_to_goal": distance}
+    def ended(success: int, actions: str, distance: float, reached: bool) -> dict:
+        return {"success": success, "actions": actions, "distance_to_goal": distance, "reached_goal": reached}
 
     rows = [
-        ended(1, "1110", 0.0),
-        ended(0, "110", 1.0),  # one node short
-        ended(0, "1210", 3.0),
-        ended(0, "1212", 0.0),  # stood on the goal, never stopped
-        ended(0, "3131", 2.0),
-        ended(0, "1111", 7.0),
+        ended(1, "1110", 0.0, True),
+        ended(0, "110", 1.0, False),  # one node short
+        ended(0, "1210", 3.0, True),  # passed over the sound, stopped later elsewhere
+        ended(0, "1212", 0.0, True),  # stood on the goal, never stopped
+        ended(0, "3131", 2.0, True),
+        ended(0, "1111", 7.0, False),
     ]
     assert [outcome_of(r) for r in rows[:3]] == ["success", "wrong_stop", "wrong_stop"]
     o = outcomes(rows)
     assert o["success"] == {"episodes": 1}
-    assert o["wrong_stop"] == {"episodes": 2, "distance_median": 2.0, "near_misses": 1}
-    assert o["step_limit"] == {"episodes": 3, "distance_median": 2.0, "near_misses": 1}
+    assert o["wrong_stop"] == {"episodes": 2, "distance_median": 2.0, "near_misses": 1, "reached_goal": 1}
+    assert o["max_steps"] == {"episodes": 3, "distance_median": 2.0, "near_misses": 1, "reached_goal": 2}
     assert outcomes_line(o) == (
-        "outcomes: 1 found; 2 wrong STOPs (median 2.0 m from the goal, 1 within 1 m); "
-        "3 at the step limit (median 2.0 m from the goal, 1 within 1 m)"
+        "outcomes: 1 found; 2 wrong STOPs (median 2.0 m from the goal, 1 within 1 m, 1 stood on it); "
+        "3 at the step limit (median 2.0 m from the goal, 1 within 1 m, 2 stood on it)"
     )
     assert outcomes_line(outcomes(rows[:1])) == "outcomes: 1 found; 0 wrong STOPs; 0 at the step limit"
+    old = [{k: v for k, v in r.items() if k != "reached_goal"} for r in rows]
+    assert outcomes(old)["max_steps"]["reached_goal"] is None
+    assert "within 1 m)" in outcomes_line(outcomes(old))
     with pytest.raises(ValueError, match="no 'actions'"):
         outcomes([{"episode_id": "x/1", "success": 0, "distance_to_goal": 2.0}])
+
+
+def test_reached_goal_is_what_a_replay_of_the_actions_on_the_graph_shows():
+    """Each row's ``reached_goal`` (from the env's node trajectory and the slot's goal) equals
+    whether replaying its low-level actions from the start pose on the navigation graph ever
+    stands on the goal node: the oracle's rows do, the random agent's here do not."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from avgen_policy.evaluation import evaluate
+    from avgen_sim.episodes import load_split, resolve
+    from avgen_sim.world import SceneLibrary
+
+    episodes = [replace(ep, max_steps=120) for ep in load_split("val_unheard")[:2]]  # short random walks
+    library = SceneLibrary()
+    flags = {}
+    for agent in ("oracle", "random"):
+        rows, _, _ = evaluate(agent, episodes, num_envs=2, library=library, progress=False)
+        for ep, row in zip(episodes, rows, strict=True):
+            res = resolve(ep, library)
+            graph = res.entry.graph
+            node, heading, visited = np.array(res.start_node), np.array(ep.start_heading), False
+            for a in row["actions"]:
+                node, heading, _ = graph.step(node, heading, np.array(int(a)))
+                visited |= int(node) == res.goal_node
+            assert row["reached_goal"] == visited, (agent, ep.episode_id)
+            flags.setdefault(agent, []).append(row["reached_goal"])
+    assert flags == {"oracle": [True, True], "random": [False, False]}

@@ -20,7 +20,8 @@ nearest the true goal in a straight line). --goal-greedy makes a checkpoint with
 how well it localises the sound. Several --checkpoint files act as one seed ensemble (their
 log-probabilities averaged, as ship_model ships several --run). Prints a Markdown table and how
 the episodes ended (found, a wrong STOP, the step limit; for the failures the median distance to
-the goal and how many ended within 1 m of it); --json
+the goal, how many ended within 1 m of it and how many stood on the goal node without stopping
+there, each row's reached_goal); --json
 writes the summary and per-episode rows (and a .md table beside it); --by family|sound|scene adds
 SR and SPL per group, hardest first; --pictures K draws the trajectories of the first K episodes.
 """
@@ -34,6 +35,7 @@ import time
 from multiprocessing import get_context
 from pathlib import Path
 
+from avgen_policy.agent import acting
 from avgen_policy.checkpoint import ensemble_payload, load, load_policy, resolve_model, save
 from avgen_policy.devices import resolve_device
 from avgen_policy.evaluation import (
@@ -59,13 +61,21 @@ from avgen_sim.world import SceneLibrary
 
 
 def _slice(args: tuple) -> tuple[list[dict], dict]:
-    spec, episodes, envs, folder, seed, device, goal_greedy = args
+    spec, episodes, envs, folder, seed, device, goal_greedy, temperature = args
     import torch
 
     torch.set_num_threads(1)
     bank = SoundBank(folder=folder) if folder else None
     rows, traj, _ = evaluate(
-        spec, episodes, num_envs=envs, bank=bank, seed=seed, progress=False, device=device, goal_greedy=goal_greedy
+        spec,
+        episodes,
+        num_envs=envs,
+        bank=bank,
+        seed=seed,
+        progress=False,
+        device=device,
+        goal_greedy=goal_greedy,
+        temperature=temperature,
     )
     return rows, traj
 
@@ -86,6 +96,13 @@ def main(argv: list[str] | None = None) -> int:
         "--goal-greedy",
         action="store_true",
         help="walk toward the goal head's predicted sound position instead of following the actor",
+    )
+    p.add_argument(
+        "--temperature",
+        type=float,
+        metavar="T",
+        help="how a waypoint agent picks its waypoints: 0 the argmax, T > 0 samples softmax(logits / T) "
+        "(default: the model's model.act_temperature; AV-NAV always samples at 1)",
     )
     p.add_argument("--split", default="test_unheard", choices=sorted(EPISODE_SPLITS), help="benchmark split")
     p.add_argument("--episodes", type=int, help="only the first N episodes")
@@ -135,6 +152,12 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
         raise AvgenError(
             f"--goal-greedy needs an AV-WaN / AV-GeN checkpoint with a goal head (model.goal_head), not {agent}"
         )
+    temperature = args.temperature
+    if temperature is not None:
+        if config is None or config.agent == "av_nav":
+            raise AvgenError(f"--temperature is for AV-WaN / AV-GeN checkpoints (AV-NAV samples at 1), not {agent}")
+        if not temperature >= 0.0:
+            raise AvgenError(f"--temperature must be 0 (the argmax) or positive, got {temperature}")
     grid = config.env.grid_size if config is not None else 1.0
     library = SceneLibrary(nav=NavGraphConfig(grid_size=grid))
     _split_scenes, split_sounds, _ = EPISODE_SPLITS[args.split]
@@ -159,11 +182,11 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
     chunks = [episodes[i::nproc] for i in range(nproc)]
     started = time.monotonic()
     if nproc == 1:
-        results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device, args.goal_greedy))]
+        results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device, args.goal_greedy, temperature))]
     else:
         with get_context("spawn").Pool(nproc) as pool:
             jobs = [
-                (agent, c, args.envs, folder, args.seed + i, args.device, args.goal_greedy)
+                (agent, c, args.envs, folder, args.seed + i, args.device, args.goal_greedy, temperature)
                 for i, c in enumerate(chunks)
             ]
             results = pool.map(_slice, jobs)
@@ -178,7 +201,11 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
     name = agent if agent in REFERENCE_AGENTS else f"{kind} ({label or Path(agent).stem})"
     if args.goal_greedy:
         name += ", goal-greedy"
+    if temperature is not None:
+        name += f", temperature {temperature:g}"
     result = report(rows, name, split_label)
+    if config is not None:
+        result["acting"] = acting(config, temperature)  # argmax (deterministic) or sampled at a temperature
     result["checkpoints"] = checkpoints
     result["wall_s"] = round(time.monotonic() - started, 1)
     result["nproc"] = nproc

@@ -39,6 +39,7 @@ import os
 import shlex
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from avgen_common.config import flat_values, to_dict
@@ -377,8 +378,19 @@ def main(argv: list[str] | None = None) -> int:
         help="how the checkpoint was chosen, for the card (e.g. 'best SR on the first 200 val_unheard episodes "
         "among copies every 25 updates'); needed with a checkpoint FILE; one per --run, or one for all",
     )
+    p.add_argument(
+        "--act-temperature",
+        type=float,
+        metavar="T",
+        help="how the shipped AV-WaN / AV-GeN picks its waypoints (model.act_temperature, in the model "
+        "file): 0 the argmax, T > 0 samples softmax(logits / T); choose it on val_unheard (evaluate "
+        "--temperature). Default: as trained (the argmax)",
+    )
     p.add_argument("--out", type=Path, default=SOURCE_MODELS, help=f"model folder (default {SOURCE_MODELS})")
     args = p.parse_args(argv)
+    t = args.act_temperature
+    if t is not None and not t >= 0.0:
+        raise AvgenError(f"--act-temperature must be 0 (the argmax) or positive, got {t}")
     if args.reevaluate:
         if args.run or args.name:
             raise AvgenError("--reevaluate takes the shipped model's name alone (no --run or --name)")
@@ -432,6 +444,12 @@ def main(argv: list[str] | None = None) -> int:
         shipped["members"] = [p["provenance"] for p in payloads]
     else:
         shipped = payloads[0]
+    if t is not None:
+        if configs[0].agent == "av_nav":
+            raise AvgenError("--act-temperature is for AV-WaN / AV-GeN (AV-NAV samples at 1)")
+        for c in [shipped["config"], *shipped.get("member_configs", [])]:
+            c.setdefault("model", {})["act_temperature"] = float(t)
+        configs = [replace(c, model=replace(c.model, act_temperature=float(t))) for c in configs]
     config = configs[0]
     model_path = checkpoint.save(args.out / f"{args.name}.pt", shipped)
     evaluation = evaluate_splits(model_path, args.episodes, args.nproc)
@@ -446,12 +464,14 @@ def main(argv: list[str] | None = None) -> int:
                 for run, spec in zip(runs, specs, strict=True)
             )
             + "".join(f" --selected-by {shlex.quote(r)}" for r in said)
+            + (f" --act-temperature {t:g}" if t is not None else "")
         )
     else:  # as one run's card always said it
         ship_command = (
             f"ros2 run avgen_policy ship_model --run {runs[0]} --name {args.name} --episodes {args.episodes}"
             + (f" --checkpoint {specs[0]}" if specs[0] != "best" else "")
             + (f" --selected-by {shlex.quote(raw_reasons[0])}" if raw_reasons else "")
+            + (f" --act-temperature {t:g}" if t is not None else "")
         )
     commands = [
         *(c for m in members for c in m["train_commands"]),
@@ -481,8 +501,8 @@ def main(argv: list[str] | None = None) -> int:
             "training_machine": machine_text,
             **{k: m[k] for k in ("curves", "logs_upto", "last_train_row", "last_val_row", "validation", "plateau")},
             "evaluation": evaluation,
-            "config": m["config"],
-            "departures": m["departures"],
+            "config": to_dict(config),  # the member's, with --act-temperature where given
+            "departures": departures(config),
             "commands": commands,
             "shipped_at": shipped_at,
         }
