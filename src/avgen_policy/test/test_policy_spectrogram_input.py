@@ -68,7 +68,14 @@ def test_a_policy_with_log_input_round_trips_and_encodes_log_magnitudes(tmp_path
     assert torch.isfinite(audio).all() and not torch.allclose(audio, default_input)
 
 
-def test_the_shipped_models_keep_the_default_input():
-    """Their cards predate the key: they load with it off and act as they were evaluated."""
-    for name in ("av_nav", "av_wan", "av_gen"):
-        assert checkpoint.load_policy(name)[1].model.spectrogram_log is False
+def test_the_shipped_models_keep_the_input_each_member_was_trained_on():
+    """Checkpoints older than the key load with it off; in an ensemble each member keeps its own
+    (the shipped av_wan's third member was trained on log magnitudes), so every member acts on
+    the input it learned from."""
+    expected = {"av_nav": [False], "av_wan": [False, False, True], "av_gen": [False] * 5}
+    for name, flags in expected.items():
+        policy, config, data = checkpoint.load_policy(name)
+        configs = checkpoint.member_configs(data, name) if checkpoint.is_ensemble(data) else [config]
+        assert [c.model.spectrogram_log for c in configs] == flags, name
+        if checkpoint.is_ensemble(data):
+            assert [m.config.spectrogram_log for m in policy.members] == flags, name
