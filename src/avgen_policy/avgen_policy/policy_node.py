@@ -48,7 +48,14 @@ class PolicyNode(LifecycleNode):
         self.declare_parameter(
             "checkpoint", "av_gen", descriptor("checkpoint file or shipped model name (av_nav, av_wan, av_gen)")
         )
-        self.declare_parameter("seed", 0, descriptor("seed of the action sampling (AV-NAV samples its actions)"))
+        self.declare_parameter(
+            "seed",
+            0,
+            descriptor(
+                "seed of the sampling (AV-NAV samples its actions; a waypoint agent its waypoints at "
+                "model.act_temperature > 0)"
+            ),
+        )
         self.declare_parameter("frame_id", "odom", descriptor("frame of the waypoints' target position (REP-105)"))
         self.declare_parameter(
             "sample_rate", 16000, descriptor("Hz the audio must have; audio at another rate is dropped")
