@@ -20,6 +20,7 @@ setup(
     entry_points={
         "console_scripts": [
             "benchmark = avgen_sim.tools.benchmark:main",
+            "goal_cues = avgen_sim.tools.goal_cues:main",
             "make_benchmark = avgen_sim.tools.make_benchmark:main",
             "render_audio = avgen_sim.tools.render_audio:main",
             "render_rir = avgen_sim.tools.render_rir:main",
