@@ -72,7 +72,7 @@ def test_the_shipped_models_keep_the_input_each_member_was_trained_on():
     """Checkpoints older than the key load with it off; in an ensemble each member keeps its own
     (the shipped av_wan's third member was trained on log magnitudes), so every member acts on
     the input it learned from."""
-    expected = {"av_nav": [False], "av_wan": [False, False, True], "av_gen": [False] * 5}
+    expected = {"av_nav": [False], "av_wan": [False, False, True, False, False], "av_gen": [False] * 5}
     for name, flags in expected.items():
         policy, config, data = checkpoint.load_policy(name)
         configs = checkpoint.member_configs(data, name) if checkpoint.is_ensemble(data) else [config]
