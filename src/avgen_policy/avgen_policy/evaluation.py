@@ -28,8 +28,7 @@ from avgen_policy.config import AgentConfig
 from avgen_policy.stats import format_interval, summarise
 from avgen_sim.env import BatchedNavEnv, EnvConfig
 from avgen_sim.episodes import Episode
-from avgen_sim.errors import SoundError
-from avgen_sim.sounds import SoundBank, spec_of
+from avgen_sim.sounds import SoundBank, family_of
 from avgen_sim.world import SceneLibrary
 
 REFERENCE_AGENTS = ("random", "oracle", "waypoint_oracle", "goal_greedy")
@@ -256,10 +255,7 @@ def group_of(row: dict, by: str) -> str:
     if by == "sound":
         return row["sound_id"]
     if by == "family":
-        try:
-            return spec_of(row["sound_id"]).family
-        except SoundError:
-            return row["sound_id"]
+        return family_of(row["sound_id"])
     raise ValueError(f"breakdown by one of {BREAKDOWNS}, not {by!r}")
 
 

@@ -32,7 +32,6 @@ from avgen_sim.episodes import Episode, ResolvedEpisode, scene_ids
 from avgen_sim.features import interaural_coherence, spectrogram
 from avgen_sim.world import SceneLibrary
 
-DIRECT_WINDOW_S = 0.005  # the first arrival's share: 1 ms before to 5 ms after it
 FEATURES = ("magnitude", "log_magnitude", "phase", "magnitude+phase")
 
 
@@ -75,7 +74,6 @@ def render_samples(
     audio = AudioRenderer(config=AcousticConfig(sofa_path=sofa_path), brir_cache=64, audio_cache=64)
     homes, sound_ids = scene_ids(scene_split), sounds.split_ids(sound_split)
     feats, phases, bearings, los, drr = [], [], [], [], []
-    window = int(round(DIRECT_WINDOW_S * audio.sample_rate))
     while len(feats) < count:
         entry = library.get(homes[int(rng.integers(len(homes)))])
         graph = entry.graph
@@ -92,11 +90,7 @@ def render_samples(
             listener = graph.positions[node]
             yaw = float(rng.integers(4)) * np.pi / 2
             arrivals = model.arrivals(source, listener)
-            brir = audio.brir(entry, source, listener, yaw).data.astype(np.float64)
-            first = int(round(float(np.min(arrivals.times)) * audio.sample_rate))
-            direct = slice(max(first - window // 5, 0), first + window)
-            energy = (brir**2).sum()
-            early = (brir[:, direct] ** 2).sum()
+            brir = audio.brir(entry, source, listener, yaw)
             target = arrivals.portal if arrivals.portal is not None else source
             v = np.asarray(target, dtype=np.float64) - listener
             heard = audio.heard(0, listener, yaw, 0)
@@ -104,7 +98,7 @@ def render_samples(
             phases.append(interaural_coherence(heard))
             bearings.append(float(np.angle(np.exp(1j * (np.arctan2(v[1], v[0]) - yaw)))))
             los.append(arrivals.portal is None)
-            drr.append(10 * np.log10(early / max(energy - early, 1e-30)))
+            drr.append(brir.direct_to_reverberant_db())
             if progress is not None:
                 progress.update(1)
     return Samples(np.stack(feats), np.array(bearings), np.array(los), np.array(drr), np.stack(phases))

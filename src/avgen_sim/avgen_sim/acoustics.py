@@ -133,6 +133,9 @@ class Arrivals:
     reverb_energy: float
 
 
+DIRECT_WINDOW_S = 0.005  # the direct sound of a BRIR: 1 ms before its first arrival to 5 ms after
+
+
 @dataclass
 class BRIR:
     """A binaural room impulse response and what produced it."""
@@ -144,6 +147,16 @@ class BRIR:
     @property
     def rt60(self) -> float:
         return float(np.mean(self.arrivals.enclosure.rt60()[2:5]))
+
+    def direct_to_reverberant_db(self, window_s: float = DIRECT_WINDOW_S) -> float:
+        """Both ears' energy from a fifth of ``window_s`` before the first (geometric) arrival to
+        ``window_s`` after it, against the rest, in dB: how much the direct sound stands out."""
+        window = int(round(window_s * self.sample_rate))
+        first = int(round(float(np.min(self.arrivals.times)) * self.sample_rate))
+        data = self.data.astype(np.float64)
+        energy = float((data**2).sum())
+        direct = float((data[:, max(first - window // 5, 0) : first + window] ** 2).sum())
+        return float(10 * np.log10(max(direct, 1e-30) / max(energy - direct, 1e-30)))
 
 
 class _SourceField:

@@ -18,7 +18,6 @@ Two questions per cue, overall and per sound family:
 
 from __future__ import annotations
 
-import re
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 
@@ -27,23 +26,12 @@ import numpy as np
 from avgen_sim.audio import AudioRenderer
 from avgen_sim.episodes import Episode, resolve
 from avgen_sim.features import interaural_coherence, spectrogram
+from avgen_sim.sounds import family_of
 from avgen_sim.world import SceneLibrary
 
 HEADINGS = (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi)
 RINGS = (0, 1, 2)  # geodesic metres from the goal node (the navigation grid is 1 m)
 CUES = ("spectrogram_mean", "intensity", "log_rms", "coherence", "drr_db")
-DIRECT_S = 0.0025  # the direct sound: the BRIR from 1 ms before its first arrival to 2.5 ms after
-
-
-def direct_to_reverberant_db(brir: np.ndarray, sample_rate: int) -> float:
-    """Direct-to-reverberant ratio [dB] of a (2, N) BRIR: the energy of both ears from 1 ms before
-    the first arrival (the first sample above a tenth of the peak energy) to 2.5 ms after it,
-    against the rest."""
-    energy = np.square(np.asarray(brir, dtype=np.float64)).sum(axis=0)
-    first = int(np.argmax(energy > 0.1 * energy.max()))
-    lo, hi = max(0, first - int(0.001 * sample_rate)), first + int(DIRECT_S * sample_rate)
-    direct = energy[lo:hi].sum()
-    return float(10 * np.log10(max(direct, 1e-30) / max(energy.sum() - direct, 1e-30)))
 
 
 def _cues(renderer: AudioRenderer, resolved, xy: np.ndarray, yaw: float) -> dict[str, float]:
@@ -52,9 +40,9 @@ def _cues(renderer: AudioRenderer, resolved, xy: np.ndarray, yaw: float) -> dict
     BRIR's direct-to-reverberant ratio."""
     audio = renderer.heard(0, xy, yaw, 0)
     coh = interaural_coherence(audio)
-    brir = renderer.brir(resolved.entry, np.asarray(resolved.episode.goal, dtype=np.float64), xy, yaw).data
+    brir = renderer.brir(resolved.entry, np.asarray(resolved.episode.goal, dtype=np.float64), xy, yaw)
     return {
-        "drr_db": direct_to_reverberant_db(brir, renderer.sample_rate),
+        "drr_db": brir.direct_to_reverberant_db(),
         "spectrogram_mean": float(spectrogram(audio).mean()),
         "intensity": float(renderer.heard_intensity(0, xy, yaw, 0)),
         "log_rms": float(np.log(np.sqrt(np.mean(np.square(audio, dtype=np.float64))) + 1e-12)),
@@ -66,11 +54,6 @@ def auc(high: Sequence[float], low: Sequence[float]) -> float:
     """P(a value of ``high`` > a value of ``low``), ties counted half (the Mann-Whitney AUC)."""
     a, b = np.asarray(high, dtype=np.float64)[:, None], np.asarray(low, dtype=np.float64)[None, :]
     return float((a > b).mean() + 0.5 * (a == b).mean())
-
-
-def family_of(sound_id: str) -> str:
-    """``cat_meow_3`` -> ``cat_meow``: the bank's ids end in the variant's number."""
-    return re.sub(r"_\d+$", "", sound_id)
 
 
 def goal_cues(

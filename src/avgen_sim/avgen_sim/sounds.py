@@ -95,6 +95,14 @@ def spec_of(sound_id: str) -> SoundSpec:
     raise SoundError(f"unknown sound id '{sound_id}' (see avgen_sim.sounds.catalogue())")
 
 
+def family_of(sound_id: str) -> str:
+    """The family of a bank sound; a sound that is not in the bank (a recording) is its own."""
+    try:
+        return spec_of(sound_id).family
+    except SoundError:
+        return sound_id
+
+
 # -- synthesis helpers --------------------------------------------------------------------------
 def _rng(family: str, variant: int) -> np.random.Generator:
     digest = hashlib.sha256(f"{family}/{variant}".encode()).digest()

@@ -6,12 +6,15 @@ from __future__ import annotations
 import json
 import subprocess
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from avgen_sim.acoustics import BRIR
 from avgen_sim.episodes import load_split
-from avgen_sim.goal_cues import CUES, auc, direct_to_reverberant_db, family_of, goal_cues
+from avgen_sim.goal_cues import CUES, auc, goal_cues
+from avgen_sim.sounds import family_of
 from avgen_sim.world import SceneLibrary
 
 ROS2 = Path(__file__).resolve().parents[3] / "tools" / "bin" / "ros2"
@@ -21,17 +24,22 @@ def test_auc_and_family_names() -> None:
     assert auc([2.0, 3.0], [1.0]) == 1.0 and auc([0.0], [1.0]) == 0.0
     assert auc([1.0, 1.0], [1.0]) == 0.5  # ties count half
     assert auc([1.0, 3.0], [2.0]) == 0.5
-    assert family_of("cat_meow_3") == "cat_meow" and family_of("rain_12") == "rain" and family_of("wind") == "wind"
+    assert family_of("cat_meow_3") == "cat_meow" and family_of("telephone_1") == "telephone"
+    assert family_of("alarm-clock-elapsed") == "alarm-clock-elapsed"  # a recording is its own family
 
 
 def test_direct_to_reverberant_ratio_of_a_known_response() -> None:
+    """BRIR.direct_to_reverberant_db: the 1 ms before to 5 ms after the first geometric arrival
+    against the rest (the window the localisation probe and goal_cues share)."""
     sr = 16000
-    brir = np.zeros((2, sr))
-    brir[:, 100] = 1.0  # the direct sound: energy 2 over both ears
-    brir[:, 1000:1200] = np.sqrt(1.0 / 200)  # a tail 56 ms later: energy 2 as well
-    assert direct_to_reverberant_db(brir, sr) == pytest.approx(0.0, abs=1e-9)
-    brir[:, 1000:1200] *= np.sqrt(10.0)  # ten times the tail: -10 dB
-    assert direct_to_reverberant_db(brir, sr) == pytest.approx(-10.0, abs=1e-9)
+    data = np.zeros((2, sr))
+    data[:, 100] = 1.0  # the direct sound at its arrival time: energy 2 over both ears
+    data[:, 1000:1200] = np.sqrt(1.0 / 200)  # a tail 56 ms later: energy 2 as well
+    brir = BRIR(data, sr, SimpleNamespace(times=np.array([100 / sr, 0.02])))
+    assert brir.direct_to_reverberant_db() == pytest.approx(0.0, abs=1e-9)
+    data[:, 1000:1200] *= np.sqrt(10.0)  # ten times the tail: -10 dB
+    assert brir.direct_to_reverberant_db() == pytest.approx(-10.0, abs=1e-9)
+    assert brir.direct_to_reverberant_db(window_s=0.1) > 10.0  # a window that takes the tail in too
 
 
 @pytest.fixture(scope="module")
