@@ -44,7 +44,7 @@ from avgen_ros.params import declare_config, read_config, startup_only, watch_co
 from avgen_sim import kernels
 from avgen_sim.errors import AvgenError
 from avgen_sim.simloop import MODES, SimConfig, SimulationLoop
-from avgen_sim.visual import scene_grid_in_odom
+from avgen_sim.visual import points_in_odom, scene_grid_in_odom
 
 MODE_NAMES = {v: k for k, v in MODES.items()}
 FINAL_REPEATS = 3  # times an ended episode's last status is published again, republish_after s apart
@@ -274,14 +274,7 @@ class SimNode(LifecycleNode):
 
     def publish_visuals(self, t) -> None:
         env = self.sim.env
-        x0, y0, yaw0 = env.start_pose[0]
-        c, s = np.cos(yaw0), np.sin(yaw0)
-
-        def to_odom(p):
-            dx, dy = p[0] - x0, p[1] - y0
-            return c * dx + s * dy, -s * dx + c * dy
-
-        goal = to_odom(np.asarray(env.episodes[0].goal))
+        goal = points_in_odom(np.asarray(env.episodes[0].goal), env.start_pose[0])[0]
         pose = self.sim.observation.pose
         markers = MarkerArray(
             markers=[
@@ -302,7 +295,7 @@ class SimNode(LifecycleNode):
             ]
         )
         self.pub_markers.publish(markers)
-        new = [to_odom(p) for p in self.sim.trajectory[len(self.traj) :]]
+        new = points_in_odom(np.asarray(self.sim.trajectory[len(self.traj) :]), env.start_pose[0])
         self.pub_traj.publish(self.traj.extend(new, t, self.odom_frame))
 
 

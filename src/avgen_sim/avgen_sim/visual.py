@@ -16,8 +16,15 @@ def scene_grid_in_odom(
     built in the map frame and its origin pose expressed in odom (no resampling)."""
     raster = Raster.covering(scene.bounds, resolution)
     values = np.where(rasterize(scene.blocking_boxes(band), raster), 100, 0).astype(np.int8)
+    origin = points_in_odom(np.asarray(raster.origin[:2], dtype=np.float64)[None], start_pose)[0]
+    return values, resolution, origin, -float(start_pose[2])
+
+
+def points_in_odom(points: np.ndarray, start_pose: np.ndarray) -> np.ndarray:
+    """(N, 2) map-frame points in the episode's odom frame, whose origin is the start pose
+    (x, y, yaw) of the agent in the map (REP-105: odom starts where the robot starts)."""
     x0, y0, yaw0 = (float(v) for v in start_pose)
     c, s = np.cos(yaw0), np.sin(yaw0)
-    dx, dy = raster.origin[0] - x0, raster.origin[1] - y0
-    origin = np.array([c * dx + s * dy, -s * dx + c * dy])
-    return values, resolution, origin, -yaw0
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    dx, dy = p[:, 0] - x0, p[:, 1] - y0
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
