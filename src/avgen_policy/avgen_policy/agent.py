@@ -7,6 +7,8 @@ model's low ``act_temperature`` (:func:`acting`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from torch.distributions import Categorical
@@ -31,9 +33,15 @@ class Agent:
         deterministic: bool = False,
         seed: int = 0,
         temperature: float = 1.0,
+        stop_offset: float = 0.0,
     ) -> None:
         if not temperature > 0.0:
             raise ValueError(f"temperature must be positive (deterministic=True is the argmax), got {temperature}")
+        if not math.isfinite(stop_offset):
+            raise ValueError(f"stop_offset must be a finite number, got {stop_offset}")
+        if stop_offset and getattr(policy, "stop_action", None) is None:
+            raise ValueError("stop_offset needs a policy with a STOP action (stop_action)")
+        self.stop_offset = float(stop_offset)
         self.policy = policy
         self.deterministic = deterministic
         self.temperature = float(temperature)
@@ -54,6 +62,9 @@ class Agent:
         """Actions, their log-probabilities and the values for a batch of observations."""
         logits, values, self.state, _ = self.policy(to_tensors(obs, self.device), self.state, self.masks)
         self.masks = torch.ones_like(self.masks)
+        if self.stop_offset:  # acting only: the offset is the model's act_stop_offset
+            logits = logits.clone()
+            logits[:, self.policy.stop_action] += self.stop_offset
         dist = Categorical(logits=logits if self.temperature == 1.0 else logits / self.temperature)
         if self.deterministic:
             actions = logits.argmax(dim=-1)
@@ -64,13 +75,18 @@ class Agent:
         return actions.cpu().numpy(), dist.log_prob(actions).cpu().numpy(), values.cpu().numpy()
 
 
-def acting(config, temperature: float | None = None) -> dict:
+def acting(config, temperature: float | None = None, stop_offset: float | None = None) -> dict:
     """How an agent of ``config`` acts outside training, as keyword arguments of :class:`Agent`:
     AV-NAV samples at 1; a waypoint agent takes the argmax, or samples at ``temperature``
-    (default: the model's ``model.act_temperature``; 0 is the argmax)."""
+    (default: the model's ``model.act_temperature``; 0 is the argmax), after adding
+    ``stop_offset`` (default: ``model.act_stop_offset``) to STOP's logit."""
     if config.agent == "av_nav":
         return {"deterministic": False, "temperature": 1.0}
     t = config.model.act_temperature if temperature is None else float(temperature)
     if not t >= 0.0:
         raise ValueError(f"temperature must be 0 (the argmax) or positive, got {t}")
-    return {"deterministic": True, "temperature": 1.0} if t == 0.0 else {"deterministic": False, "temperature": t}
+    b = config.model.act_stop_offset if stop_offset is None else float(stop_offset)
+    if not math.isfinite(b):
+        raise ValueError(f"stop offset must be a finite number, got {b}")
+    how = {"deterministic": True, "temperature": 1.0} if t == 0.0 else {"deterministic": False, "temperature": t}
+    return {**how, "stop_offset": b}

@@ -47,6 +47,7 @@ def waypoint_env_config(config: AgentConfig) -> WaypointEnvConfig:
         map_crop=e.map_crop,
         map_pool=e.map_pool,
         depth_cache=e.depth_cache,
+        probe_goal=config.imitation.probe_goal,
     )
 
 

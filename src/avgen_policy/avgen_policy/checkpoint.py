@@ -8,6 +8,7 @@ needs. Loading checks the format and the agent type and says what is wrong.
 from __future__ import annotations
 
 import errno
+import json
 import os
 import pickle
 import random
@@ -21,7 +22,7 @@ from typing import BinaryIO
 import numpy as np
 import torch
 
-from avgen_common.config import ConfigError, from_dict, to_dict
+from avgen_common.config import ConfigError, flat_values, from_dict, to_dict
 from avgen_policy.config import AgentConfig
 from avgen_sim.errors import AvgenError
 
@@ -291,6 +292,65 @@ def load_weights(policy, data: dict, path: str | Path, what: str) -> None:
         raise CheckpointError(
             f"{path}: weights do not fit {what} (missing or wrong {missing[:3]}, unexpected {unexpected[:3]})"
         )
+
+
+# Model settings a fine-tune may change: how the agent acts outside training, and the initial
+# STOP bias (it only sets the weights a fine-tune replaces).
+INIT_FREE_MODEL_KEYS = ("act_temperature", "act_stop_offset", "stop_bias")
+
+
+def _read_commands(path: Path, key: str | None = None) -> list[str] | None:
+    """The commands in a card (``key`` of its JSON) or in a run's ``command.txt``; None if unreadable."""
+    try:
+        text = path.read_text()
+        commands = json.loads(text).get(key) if key else [line for line in text.splitlines() if line.strip()]
+    except (OSError, ValueError, AttributeError):
+        return None
+    if isinstance(commands, list) and all(isinstance(c, str) for c in commands):
+        return commands
+    return None
+
+
+def init_weights(policy, config: AgentConfig) -> dict:
+    """Load ``config.train.init`` (member ``init_member`` of an ensemble) into a new run's
+    ``policy``; returns where the weights came from (their provenance and, where known, the
+    commands that made them). The checkpoint must be of the run's agent, see the same
+    observations and have the run's model section, so a fine-tune cannot silently read its
+    inputs otherwise (``spectrogram_log``, the map crop) or drop a head."""
+    from avgen_policy.ensemble import OBSERVATION_KEYS
+
+    spec, index = config.train.init, config.train.init_member
+    data, _ = load(spec, expect_agent=config.agent)
+    path = resolve_model(spec)
+    if not is_ensemble(data) and index:
+        raise CheckpointError(f"train.init {path} holds one policy: train.init_member must be 0, got {index}")
+    data, source = member(data, index, path)
+    mine, theirs = flat_values(config), flat_values(source)
+    keys = [".".join(k) for k in OBSERVATION_KEYS] + [f"model.{k}" for k in to_dict(config.model)]
+    differ = [k for k in dict.fromkeys(keys) if k.split(".")[-1] not in INIT_FREE_MODEL_KEYS and mine[k] != theirs[k]]
+    if differ:
+        pairs = ", ".join(f"{k} = {theirs[k]!r} there, {mine[k]!r} here" for k in differ)
+        raise CheckpointError(f"train.init {path} (member {index}) was trained otherwise: {pairs}")
+    load_weights(policy, data, path, f"the run's {config.agent} (train.init)")
+    provenance = data.get("provenance")
+    if provenance is None:  # a run's checkpoint, not a shipped model: its own counters
+        provenance = {
+            "source": str(path),
+            "update": int(data.get("update", 0)),
+            "decisions": int(data.get("decisions", 0)),
+            "wall_time_s": float(data.get("elapsed_s", 0.0)),
+            "seed": int(data.get("seed", 0)),
+            "git": str(data.get("git", "")),
+        }
+    out = {"path": str(path), "member": index, "git": git_revision(), "provenance": provenance}
+    if path.with_suffix(".json").exists():  # a shipped model: its card's commands
+        commands = _read_commands(path.with_suffix(".json"), "commands")
+        commands = [c for c in commands if " evaluate " not in c] if commands else None
+    else:  # a run's checkpoint: the commands of its run folder
+        commands = _read_commands(path.parent / "command.txt") or _read_commands(path.parent.parent / "command.txt")
+    if commands:
+        out["commands"] = commands
+    return out
 
 
 def model_payload(policy: torch.nn.Module, config: AgentConfig) -> dict:

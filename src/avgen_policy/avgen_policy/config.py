@@ -52,10 +52,16 @@ class ModelConfig:
     # A deterministic recurrent policy falls into loops (round the goal, without the STOP); a
     # low temperature breaks them (docs/presets.md). AV-NAV always samples at 1, as the thesis.
     act_temperature: float = 0.0
+    # Added to STOP's logit when a waypoint agent acts (before the temperature; training rollouts
+    # never): below 0 the agent needs more certainty to STOP. Most failures of the imitated agents
+    # are STOPs short of the goal; chosen on val_unheard at ship time (docs/presets.md).
+    act_stop_offset: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.act_temperature >= 0.0:
             raise ValueError(f"act_temperature must be 0 (the argmax) or positive, got {self.act_temperature}")
+        if not math.isfinite(self.act_stop_offset):
+            raise ValueError(f"act_stop_offset must be a finite number, got {self.act_stop_offset}")
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,10 @@ class ImitationConfig:
     # every other). Most failures of the imitated agents end there: a STOP one node short, or no STOP
     # on arrival (docs/presets.md: measured, left at 1).
     arrival_weight: float = 1.0
+    # The oracle confirms the goal before it STOPs: on its first arrival it steps to a neighbour of
+    # the goal and back, and STOPs on the second (:meth:`WaypointEnv.oracle_targets`). The waypoint
+    # agents only: AV-NAV's labels are its shortest-path actions.
+    probe_goal: bool = False
 
     def __post_init__(self) -> None:
         if not (self.arrival_weight > 0 and math.isfinite(self.arrival_weight)):
@@ -186,8 +196,17 @@ class LoopConfig:
     # The simulation's kernels (:mod:`avgen_sim.kernels`): auto (the AVGEN_KERNELS environment variable,
     # compiled where it is unset), compiled (Numba) or reference (the NumPy reference path).
     kernels: Literal["auto", "compiled", "reference"] = "auto"
+    # Start from these weights instead of random ones (a fine-tune): a checkpoint file, or a shipped
+    # model's name or file with ``init_member`` picking one of its ensemble's members. The weights
+    # must fit the run's model section; optimiser, schedules and counters start afresh.
+    init: str = ""
+    init_member: int = 0
 
     def __post_init__(self) -> None:
+        if self.init_member < 0:
+            raise ValueError(f"init_member must be at least 0, got {self.init_member}")
+        if self.init_member and not self.init:
+            raise ValueError(f"init_member {self.init_member} needs train.init (the ensemble to take it from)")
         if self.nproc < 1:
             raise ValueError(f"nproc must be at least 1, got {self.nproc}")
         if self.keep_every < 0:
@@ -210,6 +229,10 @@ class AgentConfig:
     def __post_init__(self) -> None:
         if self.ppo.goal_coef > 0 and not self.model.goal_head:
             raise ValueError("ppo.goal_coef > 0 needs model.goal_head: true (the head it trains)")
+        if self.model.act_stop_offset and self.agent == "av_nav":
+            raise ValueError("model.act_stop_offset is for the waypoint agents (av_wan, av_gen): AV-NAV samples at 1")
+        if self.imitation.probe_goal and self.agent == "av_nav":
+            raise ValueError("imitation.probe_goal needs a waypoint agent (av_wan, av_gen): AV-NAV imitates actions")
         if self.afso.enabled and self.agent != "av_gen":
             raise ValueError("afso.enabled needs agent av_gen (the projection head lives there)")
         if self.env.map_crop // self.env.map_pool != self.model.map_size:

@@ -7,8 +7,9 @@ product of experts: an action wins only if no member rules it out) and their val
 keeps its own GRU state, and the ensemble's state is the members' states side by side, so
 :class:`avgen_policy.agent.Agent`, evaluation and policy_node drive it as one policy.
 
-An ensemble is for acting only: it has no AFSO loss, goal head or optimiser of its own, and it
-cannot seed a training run (train its members instead).
+An ensemble is for acting only: it has no AFSO loss, goal head or optimiser of its own. A
+training run starts from one of its members (``train.init`` with ``train.init_member``), not
+from the whole.
 """
 
 from __future__ import annotations

@@ -162,6 +162,7 @@ def evaluate(
     goal_greedy: bool = False,
     forget_at: Sequence[int] = (),
     temperature: float | None = None,
+    stop_offset: float | None = None,
 ) -> tuple[list[dict], dict, str]:
     """Per-episode rows, trajectories (node ids per episode) and the agent kind of ``spec``:
     a checkpoint file, a shipped model name, ``random`` or ``oracle``. A loaded checkpoint's
@@ -172,7 +173,8 @@ def evaluate(
     from 0 over the run, one env) before which the agent's memory is cleared, as it is for a
     policy_node restarted mid-episode: what the policy does from that state (the fault tests).
     ``temperature``: how a waypoint agent picks its waypoints, instead of its model's
-    ``act_temperature`` (0: the argmax)."""
+    ``act_temperature`` (0: the argmax); ``stop_offset``: added to STOP's logit, instead of its
+    ``act_stop_offset``."""
     if not episodes:
         raise ValueError("no episodes to evaluate")
     if spec in ("random", "oracle"):
@@ -194,7 +196,7 @@ def evaluate(
         raise CheckpointError(
             f"{spec}: goal-greedy evaluation needs a waypoint agent with a goal head (model.goal_head)"
         )
-    agent = Agent(policy, n, seed=seed, **acting(config, temperature))
+    agent = Agent(policy, n, seed=seed, **acting(config, temperature, stop_offset))
     state = {"obs": None, "decisions": 0}
     if forget_at and n != 1:
         raise ValueError("forget_at needs num_envs=1")

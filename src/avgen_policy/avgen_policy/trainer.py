@@ -130,7 +130,11 @@ class Trainer:
         # ``episodes``: a fixed list to cycle through instead of sampled ones (smoke tests, studies)
         self.env = build_env(config, self.library, episodes or self.sampler, config.ppo.num_envs, seed=worker_seed)
         self.device = resolve_device(config.train.device)
-        self.policy = build_policy(config).to(self.device)
+        self.policy = build_policy(config)
+        self.init_source: dict | None = None  # where a fine-tune's first weights came from (train.init)
+        if config.train.init and not resume:  # a fine-tune; a resume loads its own last.pt below
+            self.init_source = checkpoint.init_weights(self.policy, config)
+        self.policy = self.policy.to(self.device)
         self.ppo = PPO(
             self.policy, config.ppo, config.afso, seed=worker_seed, arrival_weight=config.imitation.arrival_weight
         )
@@ -167,6 +171,7 @@ class Trainer:
             "metrics_of": "all processes",  # train.csv's reward, SR and SPL: before this key, process 0's episodes
             "seed": self.seed,
             "git": checkpoint.git_revision(),
+            "init": self.init_source,
             **self._rng_states(),  # process 0's: what a one-process run resumes (and checkpoints before ranks_rng)
             "ranks_rng": ranks_rng,  # every process's (DD-PPO), in rank order; None with one process
             "recent": list(self.recent),  # the episodes train.csv's means are over: a resumed row goes on from them
@@ -222,6 +227,7 @@ class Trainer:
             self._set_rng_states(data)
         # else: another process of an older DD-PPO checkpoint keeps its own seeded streams
         self.recent.extend(data.get("recent") or [])
+        self.init_source = data.get("init")
         if self.rank == 0:
             remove_temporary_files(self.out)
             for name in ("train.csv", "val.csv"):

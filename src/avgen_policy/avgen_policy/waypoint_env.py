@@ -40,6 +40,8 @@ from avgen_sim.features import spectrogram
 from avgen_sim.navgraph import STOP
 from avgen_sim.world import SceneLibrary
 
+AHEAD_INDEX = next(i for i in range(NUM_WAYPOINTS) if waypoint_offset(i) == (1, 0))  # one node straight ahead
+
 
 @dataclass(frozen=True)
 class WaypointEnvConfig:
@@ -51,6 +53,9 @@ class WaypointEnvConfig:
     depth_cache: int = 8192  # depth images kept per env set (64 KB each, allocated as used): scenes are revisited
     map_crop: int = 200  # cells of the egocentric geometric crop (0.1 m)
     map_pool: int = 1  # max-pool factor applied to the crop for the network
+    # The oracle confirms the goal before its STOP (``imitation.probe_goal``): on its first arrival
+    # it steps to a neighbour node and comes back (:meth:`WaypointEnv.oracle_targets`).
+    probe_goal: bool = False
 
 
 def pool_max(x: np.ndarray, k: int) -> np.ndarray:
@@ -160,6 +165,10 @@ class WaypointEnv:
         # forgotten whenever that env's map changes.
         self._lattices: list[Lattice | None] = [None] * num_envs
         self.decisions = np.zeros(num_envs, dtype=np.int64)
+        # Decisions begun on the goal node after one begun elsewhere, per env and episode (the
+        # probing oracle's arrivals), and whether the last tracked decision began on the goal.
+        self.goal_arrivals = np.zeros(num_envs, dtype=np.int64)
+        self._on_goal = np.zeros(num_envs, dtype=bool)
 
     # -- observations -------------------------------------------------------------------------
     def _perceive(self, envs: np.ndarray, depth: np.ndarray, pose: np.ndarray) -> None:
@@ -171,7 +180,16 @@ class WaypointEnv:
             value = self.audio.heard_intensity(env, map_pose[i, :2], float(map_pose[i, 2]), int(self.core.steps[env]))
             self.acoustic[env].write(float(pose[i, 0]), float(pose[i, 1]), value)
 
+    def _track_arrivals(self) -> None:
+        """Count each env's arrivals on the goal node (idempotent while the agent stays put, so
+        observing twice at one decision counts once)."""
+        on_goal = self.core.goal_hops() == 0
+        self.goal_arrivals += on_goal & ~self._on_goal
+        self._on_goal = on_goal
+
     def _begin(self, envs: np.ndarray) -> None:
+        self.goal_arrivals[envs] = 0
+        self._on_goal[envs] = False
         for env in envs.tolist():
             self._lattices[env] = None
             self.maps[env].reset()
@@ -197,6 +215,7 @@ class WaypointEnv:
         navigable = np.stack([lattice_mask(lattice) for lattice in self._lattices])
         navigable[:, STOP_INDEX] = True
         obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic, "navigable": navigable}
+        self._track_arrivals()
         if self.oracle_labels:
             obs["oracle"] = self.oracle_targets()
             obs["arrival"] = arrival_flags(self.core)
@@ -232,7 +251,13 @@ class WaypointEnv:
         last :meth:`observe`), the ones whose navigation-graph node is geodesically nearest the
         goal; STOP exactly when the agent stands on the goal node. A waypoint off the graph
         (inside furniture, beyond the walls) is never chosen. Where no allowed waypoint lands on
-        the graph, every allowed move is a choice (the planner then explores)."""
+        the graph, every allowed move is a choice (the planner then explores).
+
+        With ``probe_goal`` the oracle STOPs only on its second arrival at the goal. On the first
+        it steps to a neighbour node of the goal (the one straight ahead where that is allowed)
+        and then walks back. One observation barely tells the goal from a node 1 m away, while
+        comparing the two does (``goal_cues``), and an oracle that STOPs on arrival never shows
+        the policy that comparison."""
         out = np.zeros((self.num_envs, NUM_WAYPOINTS), dtype=bool)
         pose = self.core.map_pose()
         index = np.arange(NUM_WAYPOINTS)
@@ -241,7 +266,8 @@ class WaypointEnv:
             hops = self.core._hops[e]
             g = entry.graph
             here = self.core.local_node(e)
-            if here == res.goal_node:
+            on_goal = here == res.goal_node
+            if on_goal and not (self.config.probe_goal and self.goal_arrivals[e] < 2):
                 out[e, STOP_INDEX] = True
                 continue
             lattice = self._lattices[e]
@@ -255,6 +281,14 @@ class WaypointEnv:
             nodes = g.nodes_at(waypoint_positions(candidates, tuple(pose[e]), g.grid_size))
             ok = nodes >= 0
             ok[ok] = hops[nodes[ok]] >= 0  # on the graph and connected to the goal
+            if on_goal:  # the probe: a neighbour of the goal, straight ahead where allowed
+                ok[ok] = hops[nodes[ok]] == 1
+                if not ok.any():  # no neighbour within reach: STOP after all
+                    out[e, STOP_INDEX] = True
+                    continue
+                ahead = ok & (candidates == AHEAD_INDEX)
+                out[e, candidates[ahead if ahead.any() else ok]] = True
+                continue
             cost[candidates[ok]] = hops[nodes[ok]]
             best = cost.min()
             out[e] = (cost == best) & allowed if best < np.iinfo(np.int32).max else allowed

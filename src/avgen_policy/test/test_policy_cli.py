@@ -182,11 +182,28 @@ def test_evaluate_in_two_processes_gives_the_same_rows_and_exits_cleanly(tmp_pat
     assert rows["2"] == rows["1"]
 
 
+def test_evaluate_stop_offset_reaches_every_process_and_is_refused_where_it_means_nothing(
+    av_wan_run: Path, tmp_path: Path
+) -> None:
+    """--stop-offset goes to each worker process: at -50 an (untrained) waypoint agent never STOPs,
+    so every episode runs to the step limit; AV-NAV and the reference agents refuse it."""
+    out = tmp_path / "shy.json"
+    args = ["--checkpoint", str(av_wan_run / "last.pt"), "--split", "val_unheard", "--episodes", "2"]
+    r = run("evaluate", *args, "--nproc", "2", "--stop-offset", "-50", "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    result = json.loads(out.read_text())
+    assert result["acting"]["stop_offset"] == -50.0 and result["nproc"] == 2
+    assert result["outcomes"]["max_steps"]["episodes"] == 2, result["outcomes"]
+    for agent in ("av_nav", "oracle"):
+        r = run("evaluate", "--checkpoint", agent, "--episodes", "1", "--stop-offset", "-1")
+        assert_clear_failure(r, "--stop-offset is for AV-WaN / AV-GeN checkpoints")
+
+
 def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) -> None:
     (av_wan_run / "command.txt").write_text("ros2 run avgen_policy train --config av_wan --out somewhere\n")
     r = run(
         "ship_model", "--run", str(av_wan_run), "--name", "tiny", "--episodes", "2", "--out", str(tmp_path),
-        "--act-temperature", "0.3",
+        "--act-temperature", "0.3", "--act-stop-offset", "-1",
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     import torch
@@ -196,6 +213,7 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
     # --act-temperature: the shipped file samples its waypoints at 0.3, and its card says so
     assert data["config"]["model"]["act_temperature"] == 0.3
     assert checkpoint.load(str(tmp_path / "tiny.pt"))[1].model.act_temperature == 0.3
+    assert checkpoint.load(str(tmp_path / "tiny.pt"))[1].model.act_stop_offset == -1.0  # --act-stop-offset
     card = json.loads((tmp_path / "tiny.json").read_text())
     assert card["agent"] == "av_wan" and card["config"]["name"] == "av_wan"
     for split in ("test_unheard", "test_heard"):
@@ -207,9 +225,10 @@ def test_ship_model_writes_weights_and_card(av_wan_run: Path, tmp_path: Path) ->
         card["config"]["model"]["act_temperature"] == 0.3 and "model.act_temperature: 0.0 -> 0.3" in card["departures"]
     )
     assert any(
-        c.startswith("ros2 run avgen_policy ship_model ") and c.endswith(" --act-temperature 0.3")
+        c.startswith("ros2 run avgen_policy ship_model ") and c.endswith(" --act-temperature 0.3 --act-stop-offset -1")
         for c in card["commands"]
     )
+    assert "model.act_stop_offset: 0.0 -> -1.0" in card["departures"]
     md = (tmp_path / "tiny.md").read_text()
     assert "| test_unheard | 2 |" in md
     assert md.count("How the episodes ended:") == 1
@@ -325,7 +344,13 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
         run_dir = tmp_path / f"s{seed}"
         (run_dir / "snap").mkdir(parents=True)
         (run_dir / "command.txt").write_text(f"ros2 run avgen_policy train --config av_wan --seed {seed}\n")
-        checkpoint.save(run_dir / "snap" / "u50.pt", {**data, "update": 50, "decisions": 12800, "seed": seed})
+        # member 1 is a fine-tune (train.init): member 1 of an earlier ensemble, trained 115,200 decisions
+        began = {"update": 450, "decisions": 115200, "wall_time_s": 600.0, "seed": 1, "source": "r/u450.pt", "git": "d"}
+        made = ["ros2 run avgen_policy train --config av_wan --seed 9"]  # the commands of its card
+        init = {"path": "models/old.pt", "member": 1, "git": "abc", "provenance": began, "commands": made}
+        init = init if seed else None
+        saved = {**data, "update": 50, "decisions": 12800, "seed": seed, "init": init}
+        checkpoint.save(run_dir / "snap" / "u50.pt", saved)
         runs.append(run_dir)
     evaluated = []
 
@@ -347,12 +372,18 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
     card = json.loads((out / "ens.json").read_text())
     assert [m["provenance"]["seed"] for m in card["members"]] == [0, 1]
     assert all(m["provenance"]["selected_by"] == why and m["logs_upto"] == 50 for m in card["members"])
-    assert card["commands"][:2] == [f"ros2 run avgen_policy train --config av_wan --seed {s}" for s in (0, 1)]
-    assert f"--run {runs[1]} --checkpoint snap/u50.pt" in card["commands"][2]
+    # what made the weights the fine-tune began from comes first, then each run's own commands
+    assert card["commands"][:3] == [f"ros2 run avgen_policy train --config av_wan --seed {s}" for s in (9, 0, 1)]
+    assert f"--run {runs[1]} --checkpoint snap/u50.pt" in card["commands"][3]
     md = (out / "ens.md").read_text()
     assert md == ship_model.markdown(card)
     assert "A seed ensemble of 2 av_wan policies" in md and "## Member 1: seed 1" in md
-    assert "- all members together: 25,600 decisions" in md
+    assert "- all members together: 140,800 decisions" in md  # 2 x 12,800 and the fine-tune's 115,200 before
+    assert (
+        "- fine-tuned from: member 1 of `models/old.pt` at git abc; they had trained 450 updates, 115,200 "
+        "decisions, 10.0 min wall (seed 1, `r/u450.pt`, git d)" in md
+    )
+    assert md.count("- fine-tuned from:") == 1
     assert "- config against member 0's: the same" in md
     assert card["departures"][0] == "ensemble: 1 -> 2 policies (seeds 0, 1)"
     from avgen_common.config import to_dict
@@ -366,7 +397,7 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
     assert checkpoint.is_ensemble(shipped) and [p["seed"] for p in shipped["members"]] == [0, 1]
     # members chosen differently: one --selected-by per run, in order, in the command that remakes it
     assert ship_model.main([*base, "--checkpoint", "snap/u50.pt", "--selected-by", "a", "--selected-by", "b"]) == 0
-    command = json.loads((out / "ens.json").read_text())["commands"][2]
+    command = json.loads((out / "ens.json").read_text())["commands"][3]
     assert command.endswith(" --selected-by a --selected-by b")
     # one run twice is not an ensemble; members that see other inputs are refused before anything is written
     dup = ["--name", "dup", "--out", str(out), "--run", str(runs[0]), "--run", str(runs[0])]
@@ -379,6 +410,11 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
     assert ship_model.main([*bad, "--checkpoint", "snap/u50.pt", "--checkpoint", "last", "--selected-by", why]) == 1
     assert "one agent kind" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists() and not (out / "dup.json").exists()
+    # a fine-tune whose checkpoint does not say what it began from cannot get a card
+    lost = {**data, "config": {**data["config"], "train": {**data["config"]["train"], "init": "av_wan"}}}
+    checkpoint.save(runs[1] / "snap" / "u50.pt", {**lost, "init": None})
+    assert ship_model.main([*base, "--checkpoint", "snap/u50.pt", "--selected-by", why]) == 1
+    assert "does not record the weights it began from" in capsys.readouterr().err
 
 
 def test_shipped_cards_are_ship_models_and_point_to_the_reasons_of_the_presets() -> None:

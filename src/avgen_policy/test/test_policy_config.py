@@ -180,9 +180,10 @@ def test_how_each_agent_acts_outside_training():
     nav, gen = load_config("av_nav", "cpu"), load_config("av_gen", "cpu")
     cold = load_config("av_gen", "cpu", {"model": {"act_temperature": 0.3}})
     assert acting(nav) == acting(nav, 0.0) == {"deterministic": False, "temperature": 1.0}
-    assert acting(gen) == {"deterministic": True, "temperature": 1.0}
-    assert acting(cold) == {"deterministic": False, "temperature": 0.3}
-    assert acting(cold, 0.0) == acting(gen) and acting(gen, 0.5) == {"deterministic": False, "temperature": 0.5}
+    assert acting(gen) == {"deterministic": True, "temperature": 1.0, "stop_offset": 0.0}
+    assert acting(cold) == {"deterministic": False, "temperature": 0.3, "stop_offset": 0.0}
+    assert acting(cold, 0.0) == acting(gen)
+    assert acting(gen, 0.5) == {"deterministic": False, "temperature": 0.5, "stop_offset": 0.0}
     with pytest.raises(ValueError, match="temperature must be 0"):
         acting(gen, -1.0)
     with pytest.raises(ValueError, match="temperature must be positive"):
@@ -209,3 +210,57 @@ def test_how_each_agent_acts_outside_training():
     assert 0.4 < (draws(1.0) == 0).mean() < 0.7  # softmax([2, 1, 0.5, 0]) puts 0.57 on the first
     assert (draws(0.3) == 0).mean() > (draws(1.0) == 0).mean()
     assert (draws(0.3, seed=4) == draws(0.3, seed=4)).all()
+
+
+def test_a_stop_offset_moves_the_stop_decision_only():
+    """model.act_stop_offset (evaluate --stop-offset, ship_model --act-stop-offset) is added to
+    STOP's logit when a waypoint agent acts: below 0 STOP needs more certainty, the other
+    waypoints keep their odds among themselves; it comes from the model unless overridden, and a
+    NaN or an offset for a policy without STOP is refused."""
+    import torch
+
+    from avgen_policy.agent import Agent, acting
+
+    shy = load_config("av_gen", "cpu", {"model": {"act_temperature": 0.3, "act_stop_offset": -1.0}})
+    assert acting(shy) == {"deterministic": False, "temperature": 0.3, "stop_offset": -1.0}
+    assert acting(shy, stop_offset=0.5)["stop_offset"] == 0.5
+    assert "stop_offset" not in acting(load_config("av_nav", "cpu"))
+    with pytest.raises(ConfigError, match="act_stop_offset is for the waypoint agents"):
+        load_config("av_nav", "cpu", {"model": {"act_stop_offset": -1.0}})
+    with pytest.raises(ConfigError, match="probe_goal needs a waypoint agent"):
+        load_config("av_nav", "cpu", {"imitation": {"probe_goal": True}})
+    with pytest.raises(ConfigError, match=r"init_member 2 needs train\.init"):
+        load_config("av_gen", "cpu", {"train": {"init_member": 2}})
+    with pytest.raises(ConfigError, match="act_stop_offset must be a finite number"):
+        load_config("av_gen", "cpu", {"model": {"act_stop_offset": float("nan")}})
+    with pytest.raises(ValueError, match="stop offset must be a finite number"):
+        acting(shy, stop_offset=float("inf"))
+
+    # STOP (index 0 here) leads by 1 nat; the other three are 0.8 / 0.2 / 0.0
+    logits = torch.tensor([[1.0, 0.8, 0.2, 0.0]]).repeat(2000, 1)
+
+    class Fixed(torch.nn.Module):
+        stop_action = 0
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+
+        def initial_state(self, n: int) -> torch.Tensor:
+            return torch.zeros(n, 1)
+
+        def forward(self, obs, state, masks):
+            return logits, torch.zeros(len(logits)), state, None
+
+    def act(**kw):
+        return Agent(Fixed(), 2000, seed=1, **kw).act({})[0]
+
+    assert (act(deterministic=True) == 0).all()  # the argmax STOPs
+    assert (act(deterministic=True, stop_offset=-0.5) == 1).all()  # now the best other waypoint wins
+    plain, shy_draws = act(temperature=0.3), act(temperature=0.3, stop_offset=-1.0)
+    assert (plain == 0).mean() > 0.5 > (shy_draws == 0).mean()
+    others = [(shy_draws == a).sum() for a in (1, 2, 3)]
+    assert others[0] > others[1] > others[2]  # the ranking of the others stays
+    assert (logits[:, 0] == 1.0).all()  # the policy's own output is not changed
+    with pytest.raises(ValueError, match="stop_offset needs a policy with a STOP action"):
+        Agent(torch.nn.Linear(1, 1), 1, stop_offset=-1.0)

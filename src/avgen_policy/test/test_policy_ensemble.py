@@ -3,6 +3,8 @@ that every tool that acts with a checkpoint acts with one."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -181,3 +183,57 @@ def test_evaluate_tool_takes_several_checkpoints_as_one_ensemble(tmp_path, capsy
     lasts = [str(tmp_path / run / "last.pt") for run in ("s0", "s1")]
     assert evaluate_tool.main(["--checkpoint", lasts[0], "--checkpoint", lasts[1], *argv]) == 0
     assert json.loads(out.read_text())["agent"] == "av_wan (ensemble of s0/last, s1/last)"
+
+
+def test_a_fine_tune_starts_from_one_members_weights_and_records_them(tmp_path) -> None:
+    """train.init / train.init_member: a new run begins with member 1's weights (not member 0's,
+    not random ones) and its checkpoints say where they came from; weights of another model
+    section, a member the file lacks, or a member index of a one-policy file are refused."""
+    from avgen_policy.trainer import Trainer
+
+    small = {
+        "ppo": {"num_envs": 2, "num_steps": 2, "updates": 1, "minibatches": 1},
+        "imitation": {"updates": 1, "probe_goal": True, "replay": 0},
+        "model": {"hidden": 32},
+        "train": {"val_every": 10**6, "val_episodes": 1, "checkpoint_every": 50, "nproc": 1},
+    }
+    cfg = load_config("av_wan", "cpu", small)
+    a, b = _policies(cfg, (0, 1))
+    paths = [_save(tmp_path, f"m{i}.pt", p, cfg) for i, p in enumerate((a, b))]
+    members = [checkpoint.load(p)[0] for p in paths]
+    shipped = checkpoint.save(tmp_path / "both.pt", checkpoint.ensemble_payload(members, paths))
+    made = ["ros2 run avgen_policy train --config av_wan --seed 0", "ros2 run avgen_policy ship_model --name both"]
+    evaluated = "ros2 run avgen_policy evaluate --checkpoint both --split test_heard"
+    (tmp_path / "both.json").write_text(json.dumps({"commands": [*made, evaluated]}))  # its card
+    eps = load_split("val_unheard")[:2]
+
+    def trainer(out: str, **init):
+        over = {**small, "train": {**small["train"], **init}}
+        return Trainer(load_config("av_wan", "cpu", over), tmp_path / out, progress=False, episodes=eps)
+
+    t = trainer("ft", init=str(shipped), init_member=1)
+    for (name, mine), theirs in zip(t.policy.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(mine, theirs), name
+    assert t.init_source["member"] == 1 and t.init_source["path"] == str(shipped)
+    assert t.init_source["commands"] == made  # how those weights were made, from the card beside them
+    t.run()
+    data, _ = checkpoint.load(tmp_path / "ft" / "last.pt")
+    assert data["init"]["member"] == 1 and data["init"]["path"] == str(shipped)
+    # a resumed fine-tune goes on from its own last.pt, not from the weights it began with
+    more = {**small, "ppo": {**small["ppo"], "updates": 2}, "imitation": {**small["imitation"], "updates": 2}}
+    more["train"] = {**small["train"], "init": str(shipped), "init_member": 1}
+    resumed = Trainer(load_config("av_wan", "cpu", more), tmp_path / "ft", resume=True, progress=False, episodes=eps)
+    for name, value in resumed.policy.state_dict().items():
+        assert torch.equal(value, data["model"][name]), name
+    began = b.state_dict()
+    assert not all(torch.equal(v, began[k]) for k, v in resumed.policy.state_dict().items())  # it trained
+    assert resumed.init_source["member"] == 1  # and it still says where the run began
+    with pytest.raises(checkpoint.CheckpointError, match="has no member 2"):
+        trainer("bad_member", init=str(shipped), init_member=2)
+    with pytest.raises(checkpoint.CheckpointError, match=r"train\.init_member must be 0"):
+        trainer("one_policy", init=str(paths[0]), init_member=1)
+    other = load_config(
+        "av_wan", "cpu", {**small, "model": {"hidden": 16}, "train": {**small["train"], "init": str(paths[0])}}
+    )
+    with pytest.raises(checkpoint.CheckpointError, match=r"model\.hidden = 32 there, 16 here"):
+        Trainer(other, tmp_path / "other", progress=False, episodes=eps)

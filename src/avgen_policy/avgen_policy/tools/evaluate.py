@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import tempfile
 import time
 from multiprocessing import get_context
@@ -61,7 +62,7 @@ from avgen_sim.world import SceneLibrary
 
 
 def _slice(args: tuple) -> tuple[list[dict], dict]:
-    spec, episodes, envs, folder, seed, device, goal_greedy, temperature = args
+    spec, episodes, envs, folder, seed, device, goal_greedy, temperature, stop_offset = args
     import torch
 
     torch.set_num_threads(1)
@@ -76,6 +77,7 @@ def _slice(args: tuple) -> tuple[list[dict], dict]:
         device=device,
         goal_greedy=goal_greedy,
         temperature=temperature,
+        stop_offset=stop_offset,
     )
     return rows, traj
 
@@ -103,6 +105,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="T",
         help="how a waypoint agent picks its waypoints: 0 the argmax, T > 0 samples softmax(logits / T) "
         "(default: the model's model.act_temperature; AV-NAV always samples at 1)",
+    )
+    p.add_argument(
+        "--stop-offset",
+        type=float,
+        metavar="B",
+        help="added to a waypoint agent's STOP logit before it picks (below 0: it needs more certainty to "
+        "STOP; default: the model's model.act_stop_offset, 0 for a trained checkpoint)",
     )
     p.add_argument("--split", default="test_unheard", choices=sorted(EPISODE_SPLITS), help="benchmark split")
     p.add_argument("--episodes", type=int, help="only the first N episodes")
@@ -158,6 +167,12 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
             raise AvgenError(f"--temperature is for AV-WaN / AV-GeN checkpoints (AV-NAV samples at 1), not {agent}")
         if not temperature >= 0.0:
             raise AvgenError(f"--temperature must be 0 (the argmax) or positive, got {temperature}")
+    stop_offset = args.stop_offset
+    if stop_offset is not None:
+        if config is None or config.agent == "av_nav":
+            raise AvgenError(f"--stop-offset is for AV-WaN / AV-GeN checkpoints, not {agent}")
+        if not math.isfinite(stop_offset):
+            raise AvgenError(f"--stop-offset must be a finite number, got {stop_offset}")
     grid = config.env.grid_size if config is not None else 1.0
     library = SceneLibrary(nav=NavGraphConfig(grid_size=grid))
     _split_scenes, split_sounds, _ = EPISODE_SPLITS[args.split]
@@ -182,11 +197,12 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
     chunks = [episodes[i::nproc] for i in range(nproc)]
     started = time.monotonic()
     if nproc == 1:
-        results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device, args.goal_greedy, temperature))]
+        how = (args.goal_greedy, temperature, stop_offset)
+        results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device, *how))]
     else:
         with get_context("spawn").Pool(nproc) as pool:
             jobs = [
-                (agent, c, args.envs, folder, args.seed + i, args.device, args.goal_greedy, temperature)
+                (agent, c, args.envs, folder, args.seed + i, args.device, args.goal_greedy, temperature, stop_offset)
                 for i, c in enumerate(chunks)
             ]
             results = pool.map(_slice, jobs)
@@ -203,9 +219,11 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
         name += ", goal-greedy"
     if temperature is not None:
         name += f", temperature {temperature:g}"
+    if stop_offset is not None:
+        name += f", STOP offset {stop_offset:g}"
     result = report(rows, name, split_label)
     if config is not None:
-        result["acting"] = acting(config, temperature)  # argmax (deterministic) or sampled at a temperature
+        result["acting"] = acting(config, temperature, stop_offset)  # argmax or sampled; the STOP offset
     result["checkpoints"] = checkpoints
     result["wall_s"] = round(time.monotonic() - started, 1)
     result["nproc"] = nproc

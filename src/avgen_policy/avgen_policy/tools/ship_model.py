@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import shlex
 import tempfile
@@ -104,6 +105,7 @@ def shipped_payload(data: dict, source: Path) -> dict:
             "seed": int(data.get("seed", 0)),
             "git": str(data.get("git", "")),
             "best_val_spl": float(data.get("best_spl", -1.0)),
+            **({"init": data["init"]} if data.get("init") else {}),  # a fine-tune: the weights it began from
         },
     }
 
@@ -188,6 +190,8 @@ def imitation_text(cfg: dict) -> str:
         return "- imitation: none (pure PPO, as the thesis)"
     span = im.get("beta_updates") or im["updates"]
     oracle = "the shortest-path actions" if cfg.get("agent") == "av_nav" else "the geodesic waypoint oracle"
+    if im.get("probe_goal"):
+        oracle += " that probes a neighbour of the goal before its STOP (`imitation.probe_goal`)"
     every = im["updates"] >= int((cfg.get("ppo") or {}).get("updates", 0))
     return (
         f"- imitation (DAgger on {oracle}, `avgen_policy.imitation`): "
@@ -208,9 +212,10 @@ def markdown(card: dict) -> str:
             f"`{card['config']['name']}` (seeds {seeds}): at every decision it averages their log-probabilities "
             "and each keeps its own recurrent state (`avgen_policy.ensemble`).",
             "",
-            f"- all members together: {sum(m['provenance']['decisions'] for m in members):,} decisions, "
-            f"training wall times adding up to {sum(m['provenance']['wall_time_s'] for m in members) / 60:.1f} min "
-            "(each member's below)",
+            f"- all members together: {sum(lineage_total(m['provenance'], 'decisions') for m in members):,} "
+            "decisions, training wall times adding up to "
+            f"{sum(lineage_total(m['provenance'], 'wall_time_s') for m in members) / 60:.1f} min "
+            "(each member's below, fine-tunes with the training they began from)",
         ]
         for i, m in enumerate(members):
             p = m["provenance"]
@@ -279,10 +284,32 @@ def config_differences(first, other) -> list[str]:
     ]
 
 
+def lineage_total(provenance: dict, key: str) -> float:
+    """``decisions`` or ``wall_time_s`` of a policy with those of the weights it was fine-tuned from."""
+    init = (provenance.get("init") or {}).get("provenance") or {}
+    return provenance.get(key, 0) + (lineage_total(init, key) if init else 0)
+
+
+def init_line(provenance: dict) -> list[str]:
+    """A fine-tune's origin (``train.init``): which weights it began from and how they were trained."""
+    init = provenance.get("init")
+    if not init:
+        return []
+    src = init.get("provenance") or {}
+    trained = (
+        f"; they had trained {src['update']} updates, {src['decisions']:,} decisions, "
+        f"{src['wall_time_s'] / 60:.1f} min wall (seed {src['seed']}, `{src['source']}`, git {src['git'] or '?'})"
+        if src
+        else ""
+    )
+    return [f"- fine-tuned from: member {init['member']} of `{init['path']}` at git {init['git'] or '?'}{trained}"]
+
+
 def member_lines(card: dict, training_machine: str) -> list[str]:
     """The lines of one trained policy: its training, checkpoint, validation, plateau and recipe."""
     p, cfg = card["provenance"], card["config"]
     return [
+        *init_line(p),
         f"- training: {p['update']} updates ({imitated(cfg, p['update'])} of them imitation), {p['decisions']:,} "
         f"decisions, {p['episodes']:,} episodes"
         + (f" (of {p.get('episodes_of', 'process 0')})" if p.get("processes", 1) > 1 else "")
@@ -386,14 +413,28 @@ def main(argv: list[str] | None = None) -> int:
         "file): 0 the argmax, T > 0 samples softmax(logits / T); choose it on val_unheard (evaluate "
         "--temperature). Default: as trained (the argmax)",
     )
+    p.add_argument(
+        "--act-stop-offset",
+        type=float,
+        metavar="B",
+        help="added to the shipped AV-WaN / AV-GeN's STOP logit when it acts (model.act_stop_offset, in the "
+        "model file): below 0 it needs more certainty to STOP; choose it on val_unheard (evaluate "
+        "--stop-offset). Default: as trained (0)",
+    )
     p.add_argument("--out", type=Path, default=SOURCE_MODELS, help=f"model folder (default {SOURCE_MODELS})")
     args = p.parse_args(argv)
     t = args.act_temperature
     if t is not None and not t >= 0.0:
         raise AvgenError(f"--act-temperature must be 0 (the argmax) or positive, got {t}")
+    b = args.act_stop_offset
+    if b is not None and not math.isfinite(b):
+        raise AvgenError(f"--act-stop-offset must be a finite number, got {b}")
     if args.reevaluate:
-        if args.run or args.name:
-            raise AvgenError("--reevaluate takes the shipped model's name alone (no --run or --name)")
+        if args.run or args.name or t is not None or b is not None:
+            raise AvgenError(
+                "--reevaluate takes the shipped model's name alone (no --run, --name, --act-temperature or "
+                "--act-stop-offset: ship again to change how it acts)"
+            )
         return reevaluate(args.reevaluate, args.out, args.episodes, args.nproc)
     if not args.run or args.name is None:
         raise AvgenError("ship_model needs --run and --name (or --reevaluate NAME)")
@@ -423,9 +464,14 @@ def main(argv: list[str] | None = None) -> int:
             + "): give each --run its own training run"
         )
     loaded = [checkpoint.load(src) for src in sources]
-    for (data, _), src in zip(loaded, sources, strict=True):
+    for (data, config), src in zip(loaded, sources, strict=True):
         if checkpoint.is_ensemble(data):
             raise AvgenError(f"{src}: already an ensemble; ship from its members' runs instead")
+        if config.train.init and not data.get("init"):  # a card must say what a fine-tune began from
+            raise AvgenError(
+                f"{src}: a fine-tune (train.init {config.train.init}) whose checkpoint does not record the "
+                "weights it began from (written before train.init was recorded): train it again"
+            )
     shipped = None
     if ensemble:  # refuse members that do not fit together before writing anything
         try:
@@ -450,6 +496,12 @@ def main(argv: list[str] | None = None) -> int:
         for c in [shipped["config"], *shipped.get("member_configs", [])]:
             c.setdefault("model", {})["act_temperature"] = float(t)
         configs = [replace(c, model=replace(c.model, act_temperature=float(t))) for c in configs]
+    if b is not None:
+        if configs[0].agent == "av_nav":
+            raise AvgenError("--act-stop-offset is for AV-WaN / AV-GeN")
+        for c in [shipped["config"], *shipped.get("member_configs", [])]:
+            c.setdefault("model", {})["act_stop_offset"] = float(b)
+        configs = [replace(c, model=replace(c.model, act_stop_offset=float(b))) for c in configs]
     config = configs[0]
     model_path = checkpoint.save(args.out / f"{args.name}.pt", shipped)
     evaluation = evaluate_splits(model_path, args.episodes, args.nproc)
@@ -465,6 +517,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             + "".join(f" --selected-by {shlex.quote(r)}" for r in said)
             + (f" --act-temperature {t:g}" if t is not None else "")
+            + (f" --act-stop-offset {b:g}" if b is not None else "")
         )
     else:  # as one run's card always said it
         ship_command = (
@@ -472,8 +525,11 @@ def main(argv: list[str] | None = None) -> int:
             + (f" --checkpoint {specs[0]}" if specs[0] != "best" else "")
             + (f" --selected-by {shlex.quote(raw_reasons[0])}" if raw_reasons else "")
             + (f" --act-temperature {t:g}" if t is not None else "")
+            + (f" --act-stop-offset {b:g}" if b is not None else "")
         )
     commands = [
+        # what made the weights the fine-tunes began from (once, however many share it), then the runs
+        *dict.fromkeys(c for m in members for c in m.get("init_commands", [])),
         *(c for m in members for c in m["train_commands"]),
         ship_command,
         *evaluate_commands(args.name, args.episodes),
@@ -539,6 +595,8 @@ def member_card(
         "plateau": run_plateau(run, upto, plateau_key(to_dict(config), last_update(rows))),
         "config": to_dict(config),
         "departures": departures(config),
+        # a fine-tune's weights began from a shipped model: the commands of its card made them
+        "init_commands": list((payload["provenance"].get("init") or {}).get("commands") or []),
         "train_commands": train_commands(run, config.name, preset_of(config), payload["provenance"]["seed"]),
     }
     return fields, payload, config

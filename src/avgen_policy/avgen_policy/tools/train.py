@@ -7,10 +7,15 @@ Examples:
   ros2 run avgen_policy train --config av_wan --nproc 2 --seed 3 --out runs/av_wan_s3
   ros2 run avgen_policy train --list
   ros2 run avgen_policy train --config av_gen --preset paper --set train.device=cuda
+  ros2 run avgen_policy train --config av_gen --out runs/ft_m2 --set train.init=av_gen train.init_member=2 \
+      imitation.probe_goal=true imitation.updates=60 ppo.updates=60
   torchrun --nnodes 2 --nproc-per-node 4 --rdzv-backend c10d --rdzv-endpoint HOST:29400 \
       $(ros2 pkg prefix avgen_policy)/lib/avgen_policy/train --config av_gen --preset paper --out runs/big
 
 Writes train.csv / val.csv, TensorBoard events (tb/), last.pt and best.pt into --out.
+``train.init`` starts from a checkpoint's weights, or one member's of a shipped ensemble (a fine-tune;
+the weights must fit the run's model section). ``imitation.probe_goal``: the waypoint oracle steps
+off the goal and back before its STOP, which teaches the policy to compare what it hears there.
 Under torchrun (its RANK / WORLD_SIZE / MASTER_ADDR environment) every process joins torchrun's
 group instead of spawning --nproc processes; rank 0 writes the run folder. docs/training_at_scale.md.
 """
