@@ -168,6 +168,25 @@ def test_reading_a_config_and_refusing_bad_arguments_do_not_import_torch():
     assert "unknown config 'av_gem'" in r.stderr
 
 
+def _fixed_policy(logits: torch.Tensor, stop_action: int | None = None) -> torch.nn.Module:
+    """A recurrent-policy stand-in that always returns ``logits`` (one row per env)."""
+
+    class Fixed(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+            if stop_action is not None:
+                self.stop_action = stop_action
+
+        def initial_state(self, n: int) -> torch.Tensor:
+            return torch.zeros(n, 1)
+
+        def forward(self, obs, state, masks):
+            return logits, torch.zeros(len(logits)), state, None
+
+    return Fixed()
+
+
 def test_how_each_agent_acts_outside_training():
     """acting(): AV-NAV samples at 1 whatever its model says; a waypoint agent takes the argmax at
     act_temperature 0 (the default) and samples at a positive one; an override wins; a negative
@@ -191,19 +210,8 @@ def test_how_each_agent_acts_outside_training():
 
     logits = torch.log_softmax(torch.tensor([[2.0, 1.0, 0.5, 0.0]]).repeat(400, 1), dim=-1)
 
-    class Fixed(torch.nn.Module):
-        def __init__(self) -> None:
-            super().__init__()
-            self.w = torch.nn.Parameter(torch.zeros(1))
-
-        def initial_state(self, n: int) -> torch.Tensor:
-            return torch.zeros(n, 1)
-
-        def forward(self, obs, state, masks):
-            return logits, torch.zeros(len(logits)), state, None
-
     def draws(temperature: float, seed: int = 0):
-        agent = Agent(Fixed(), 400, seed=seed, temperature=temperature)
+        agent = Agent(_fixed_policy(logits), 400, seed=seed, temperature=temperature)
         return agent.act({})[0]
 
     assert (draws(0.05) == 0).mean() > 0.99
@@ -239,21 +247,8 @@ def test_a_stop_offset_moves_the_stop_decision_only():
     # STOP (index 0 here) leads by 1 nat; the other three are 0.8 / 0.2 / 0.0
     logits = torch.tensor([[1.0, 0.8, 0.2, 0.0]]).repeat(2000, 1)
 
-    class Fixed(torch.nn.Module):
-        stop_action = 0
-
-        def __init__(self) -> None:
-            super().__init__()
-            self.w = torch.nn.Parameter(torch.zeros(1))
-
-        def initial_state(self, n: int) -> torch.Tensor:
-            return torch.zeros(n, 1)
-
-        def forward(self, obs, state, masks):
-            return logits, torch.zeros(len(logits)), state, None
-
     def act(**kw):
-        return Agent(Fixed(), 2000, seed=1, **kw).act({})[0]
+        return Agent(_fixed_policy(logits, stop_action=0), 2000, seed=1, **kw).act({})[0]
 
     assert (act(deterministic=True) == 0).all()  # the argmax STOPs
     assert (act(deterministic=True, stop_offset=-0.5) == 1).all()  # now the best other waypoint wins

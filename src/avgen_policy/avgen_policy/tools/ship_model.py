@@ -490,18 +490,15 @@ def main(argv: list[str] | None = None) -> int:
         shipped["members"] = [p["provenance"] for p in payloads]
     else:
         shipped = payloads[0]
-    if t is not None:
+    # how the shipped waypoint agent acts, written into every config of the file
+    for flag, key, value in (("--act-temperature", "act_temperature", t), ("--act-stop-offset", "act_stop_offset", b)):
+        if value is None:
+            continue
         if configs[0].agent == "av_nav":
-            raise AvgenError("--act-temperature is for AV-WaN / AV-GeN (AV-NAV samples at 1)")
+            raise AvgenError(f"{flag} is for AV-WaN / AV-GeN (AV-NAV samples at 1)")
         for c in [shipped["config"], *shipped.get("member_configs", [])]:
-            c.setdefault("model", {})["act_temperature"] = float(t)
-        configs = [replace(c, model=replace(c.model, act_temperature=float(t))) for c in configs]
-    if b is not None:
-        if configs[0].agent == "av_nav":
-            raise AvgenError("--act-stop-offset is for AV-WaN / AV-GeN")
-        for c in [shipped["config"], *shipped.get("member_configs", [])]:
-            c.setdefault("model", {})["act_stop_offset"] = float(b)
-        configs = [replace(c, model=replace(c.model, act_stop_offset=float(b))) for c in configs]
+            c.setdefault("model", {})[key] = float(value)
+        configs = [replace(c, model=replace(c.model, **{key: float(value)})) for c in configs]
     config = configs[0]
     model_path = checkpoint.save(args.out / f"{args.name}.pt", shipped)
     evaluation = evaluate_splits(model_path, args.episodes, args.nproc)
