@@ -311,6 +311,36 @@ def _read_commands(path: Path, key: str | None = None) -> list[str] | None:
     return None
 
 
+def processes(data: dict) -> int:
+    """How many DD-PPO processes trained the checkpoint, from what it did: each update adds
+    num_envs x num_steps decisions per process (runs from before ``train.nproc`` existed do not
+    record the count in their config)."""
+    cfg, update = data["config"], int(data.get("update", 0))
+    per_process = cfg["ppo"]["num_envs"] * cfg["ppo"]["num_steps"] * update
+    if per_process > 0 and int(data.get("decisions", 0)) > 0:
+        return max(1, round(int(data["decisions"]) / per_process))
+    return int(cfg.get("train", {}).get("nproc", 1))
+
+
+def provenance(data: dict, source: str | Path) -> dict:
+    """Where a trained policy's weights came from: the run's counters in its checkpoint ``data``
+    (a shipped model's members carry this record; a fine-tune's source gets it too)."""
+    return {
+        "source": str(source),
+        "update": int(data.get("update", 0)),
+        "decisions": int(data.get("decisions", 0)),
+        "processes": processes(data),
+        "episodes": int(data.get("episodes", 0)),
+        "episodes_of": str(data.get("episodes_of", "process 0")),
+        "metrics_of": str(data.get("metrics_of", "process 0")),
+        "wall_time_s": float(data.get("elapsed_s", 0.0)),
+        "seed": int(data.get("seed", 0)),
+        "git": str(data.get("git", "")),
+        "best_val_spl": float(data.get("best_spl", -1.0)),
+        **({"init": data["init"]} if data.get("init") else {}),  # a fine-tune: the weights it began from
+    }
+
+
 def init_weights(policy, config: AgentConfig) -> dict:
     """Load ``config.train.init`` (member ``init_member`` of an ensemble) into a new run's
     ``policy``; returns where the weights came from (their provenance and, where known, the
@@ -332,17 +362,8 @@ def init_weights(policy, config: AgentConfig) -> dict:
         pairs = ", ".join(f"{k} = {theirs[k]!r} there, {mine[k]!r} here" for k in differ)
         raise CheckpointError(f"train.init {path} (member {index}) was trained otherwise: {pairs}")
     load_weights(policy, data, path, f"the run's {config.agent} (train.init)")
-    provenance = data.get("provenance")
-    if provenance is None:  # a run's checkpoint, not a shipped model: its own counters
-        provenance = {
-            "source": str(path),
-            "update": int(data.get("update", 0)),
-            "decisions": int(data.get("decisions", 0)),
-            "wall_time_s": float(data.get("elapsed_s", 0.0)),
-            "seed": int(data.get("seed", 0)),
-            "git": str(data.get("git", "")),
-        }
-    out = {"path": str(path), "member": index, "git": git_revision(), "provenance": provenance}
+    made = data.get("provenance") or provenance(data, path)  # a shipped member's record, or a run's counters
+    out = {"path": str(path), "member": index, "git": git_revision(), "provenance": made}
     if path.with_suffix(".json").exists():  # a shipped model: its card's commands
         commands = _read_commands(path.with_suffix(".json"), "commands")
         commands = [c for c in commands if " evaluate " not in c] if commands else None

@@ -215,7 +215,8 @@ class WaypointEnv:
         navigable = np.stack([lattice_mask(lattice) for lattice in self._lattices])
         navigable[:, STOP_INDEX] = True
         obs = {"spectrogram": spec, "occupancy": occ.astype(np.float32), "acoustic": acoustic, "navigable": navigable}
-        self._track_arrivals()
+        if self.config.probe_goal:  # only the probing oracle reads the arrivals
+            self._track_arrivals()
         if self.oracle_labels:
             obs["oracle"] = self.oracle_targets()
             obs["arrival"] = arrival_flags(self.core)

@@ -384,6 +384,7 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
         "decisions, 10.0 min wall (seed 1, `r/u450.pt`, git d)" in md
     )
     assert md.count("- fine-tuned from:") == 1
+    assert "- fine-tunes (`train.init`): 1 of 2 trained on from the weights of an earlier model" in md  # a departure
     assert "- config against member 0's: the same" in md
     assert card["departures"][0] == "ensemble: 1 -> 2 policies (seeds 0, 1)"
     from avgen_common.config import to_dict

@@ -76,37 +76,13 @@ def pick_checkpoint(run: Path, which: str = "best", inside_first: bool = False) 
     raise AvgenError(f"{run}: no {' or '.join(names)} (is this a training run folder?)")
 
 
-def processes(data: dict) -> int:
-    """How many DD-PPO processes trained the checkpoint, from what it did: each update adds
-    num_envs x num_steps decisions per process (runs from before ``train.nproc`` existed do not
-    record the count in their config)."""
-    cfg, update = data["config"], int(data.get("update", 0))
-    per_process = cfg["ppo"]["num_envs"] * cfg["ppo"]["num_steps"] * update
-    if per_process > 0 and int(data.get("decisions", 0)) > 0:
-        return max(1, round(int(data["decisions"]) / per_process))
-    return int(cfg.get("train", {}).get("nproc", 1))
-
-
 def shipped_payload(data: dict, source: Path) -> dict:
     """Weights, config and provenance only: what inference needs, and where it came from."""
     return {
         "agent": data["agent"],
         "config": data["config"],
         "model": data["model"],
-        "provenance": {
-            "source": str(source),
-            "update": int(data.get("update", 0)),
-            "decisions": int(data.get("decisions", 0)),
-            "processes": processes(data),
-            "episodes": int(data.get("episodes", 0)),
-            "episodes_of": str(data.get("episodes_of", "process 0")),
-            "metrics_of": str(data.get("metrics_of", "process 0")),
-            "wall_time_s": float(data.get("elapsed_s", 0.0)),
-            "seed": int(data.get("seed", 0)),
-            "git": str(data.get("git", "")),
-            "best_val_spl": float(data.get("best_spl", -1.0)),
-            **({"init": data["init"]} if data.get("init") else {}),  # a fine-tune: the weights it began from
-        },
+        "provenance": checkpoint.provenance(data, source),
     }
 
 
@@ -262,6 +238,12 @@ def markdown(card: dict) -> str:
             "",
         ]
         lines += [f"- `{d}`" for d in card["departures"]]
+        begun = [m["provenance"]["init"] for m in (members or [card]) if m["provenance"].get("init")]
+        if begun:  # the thesis trains from scratch; these runs did not
+            lines.append(
+                f"- fine-tunes (`train.init`): {len(begun)} of {len(members or [card])} trained on from the weights "
+                "of an earlier model, not from random ones (the `fine-tuned from` lines above)"
+            )
     lines += ["", PRESETS_POINTER]
     if card.get("curves"):
         lines += ["", f"Learning curves against decisions and wall time: `{card['curves']}`."]
