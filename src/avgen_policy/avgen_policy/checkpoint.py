@@ -341,12 +341,12 @@ def provenance(data: dict, source: str | Path) -> dict:
     }
 
 
-def init_weights(policy, config: AgentConfig) -> dict:
-    """Load ``config.train.init`` (member ``init_member`` of an ensemble) into a new run's
-    ``policy``; returns where the weights came from (their provenance and, where known, the
-    commands that made them). The checkpoint must be of the run's agent, see the same
-    observations and have the run's model section, so a fine-tune cannot silently read its
-    inputs otherwise (``spectrogram_log``, the map crop) or drop a head."""
+def check_init(config: AgentConfig) -> tuple[dict, Path]:
+    """The weights ``config.train.init`` names (member ``init_member`` of an ensemble) and their
+    file, or a CheckpointError saying why a fine-tune cannot start from them: the checkpoint must
+    be of the run's agent, see the same observations and have the run's model section, so a
+    fine-tune cannot silently read its inputs otherwise (``spectrogram_log``, the map crop) or
+    drop a head. The train tool calls it before it writes anything into the run folder."""
     from avgen_policy.ensemble import OBSERVATION_KEYS
 
     spec, index = config.train.init, config.train.init_member
@@ -361,6 +361,14 @@ def init_weights(policy, config: AgentConfig) -> dict:
     if differ:
         pairs = ", ".join(f"{k} = {theirs[k]!r} there, {mine[k]!r} here" for k in differ)
         raise CheckpointError(f"train.init {path} (member {index}) was trained otherwise: {pairs}")
+    return data, path
+
+
+def init_weights(policy, config: AgentConfig) -> dict:
+    """Load ``config.train.init`` (:func:`check_init`) into a new run's ``policy``; returns where
+    the weights came from (their provenance and, where known, the commands that made them)."""
+    data, path = check_init(config)
+    index = config.train.init_member
     load_weights(policy, data, path, f"the run's {config.agent} (train.init)")
     made = data.get("provenance") or provenance(data, path)  # a shipped member's record, or a run's counters
     out = {"path": str(path), "member": index, "git": git_revision(), "provenance": made}

@@ -100,6 +100,19 @@ def test_train_resume_without_a_run(tmp_path: Path) -> None:
     assert_clear_failure(run("train", "--config", "av_wan", "--resume", "--out", str(tmp_path)), "nothing to resume")
 
 
+def test_train_refuses_weights_a_fine_tune_cannot_start_from_before_writing_anything(
+    av_wan_run: Path, tmp_path: Path
+) -> None:
+    """train.init of another agent or of another model section: one line, and no run folder
+    (no command.txt that a card would later cite for a run that never began)."""
+    init = f"train.init={av_wan_run / 'last.pt'}"
+    r = run("train", "--config", "av_gen", "--set", init, "--out", str(tmp_path / "a"))
+    assert_clear_failure(r, "an av_wan checkpoint, but an av_gen one is needed")
+    r = run("train", "--config", "av_wan", "--set", init, "model.hidden=64", "--out", str(tmp_path / "b"))
+    assert_clear_failure(r, "was trained otherwise: model.hidden = 128 there, 64 here")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
 @pytest.mark.parametrize("kind", ["missing", "corrupt", "not_ours"])
 def test_evaluate_rejects_bad_checkpoints(kind: str, tmp_path: Path) -> None:
     path = tmp_path / "model.pt"

@@ -126,6 +126,10 @@ def main(argv: list[str] | None = None) -> int:
             print(_summary(out, stats))
         return 0
     check_run_folder(config, out, args.resume, announce=True)  # before anything is written
+    if config.train.init and not args.resume:  # weights a fine-tune cannot start from: before command.txt
+        from avgen_policy.checkpoint import check_init
+
+        check_init(config)
     with RunLock(out):  # another training in this folder: fail before touching command.txt
         with open(Path(out) / "command.txt", "a") as f:  # how the run was started (and resumed): cards cite it
             f.write(shlex.join(command) + "\n")
