@@ -358,7 +358,17 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
         (run_dir / "snap").mkdir(parents=True)
         (run_dir / "command.txt").write_text(f"ros2 run avgen_policy train --config av_wan --seed {seed}\n")
         # member 1 is a fine-tune (train.init): member 1 of an earlier ensemble, trained 115,200 decisions
+        # ... which were themselves fine-tuned from a 300-update run's weights
+        first = {
+            "update": 300,
+            "decisions": 76800,
+            "wall_time_s": 1200.0,
+            "seed": 7,
+            "source": "r0/u300.pt",
+            "git": "f",
+        }
         began = {"update": 450, "decisions": 115200, "wall_time_s": 600.0, "seed": 1, "source": "r/u450.pt", "git": "d"}
+        began["init"] = {"path": "models/older.pt", "member": 2, "git": "e", "provenance": first}
         made = ["ros2 run avgen_policy train --config av_wan --seed 9"]  # the commands of its card
         init = {"path": "models/old.pt", "member": 1, "git": "abc", "provenance": began, "commands": made}
         init = init if seed else None
@@ -391,12 +401,15 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
     md = (out / "ens.md").read_text()
     assert md == ship_model.markdown(card)
     assert "A seed ensemble of 2 av_wan policies" in md and "## Member 1: seed 1" in md
-    assert "- all members together: 140,800 decisions" in md  # 2 x 12,800 and the fine-tune's 115,200 before
+    # 2 x 12,800, and the 115,200 and 76,800 of the two trainings before the fine-tune
+    assert "- all members together: 217,600 decisions" in md
     assert (
         "- fine-tuned from: member 1 of `models/old.pt` at git abc; they had trained 450 updates, 115,200 "
-        "decisions, 10.0 min wall (seed 1, `r/u450.pt`, git d)" in md
+        "decisions, 10.0 min wall (seed 1, `r/u450.pt`, git d)\n  - which were fine-tuned from: member 2 of "
+        "`models/older.pt` at git e; they had trained 300 updates, 76,800 decisions, 20.0 min wall (seed 7, "
+        "`r0/u300.pt`, git f)\n" in md
     )
-    assert md.count("- fine-tuned from:") == 1
+    assert md.count("- fine-tuned from:") == 1 and md.count("which were fine-tuned from") == 1
     assert "- fine-tunes (`train.init`): 1 of 2 trained on from the weights of an earlier model" in md  # a departure
     assert "- config against member 0's: the same" in md
     assert card["departures"][0] == "ensemble: 1 -> 2 policies (seeds 0, 1)"
@@ -407,6 +420,12 @@ def test_ship_model_ships_a_seed_ensemble_of_runs(av_wan_run: Path, tmp_path: Pa
     other = load_config("av_gen", "cpu", {"imitation": {"arrival_weight": 3.0}, "train": {"seed": 1}})
     assert config_differences(to_dict(base_cfg), to_dict(other)) == ["imitation.arrival_weight: 1.0 -> 3.0"]
     assert config_differences(base_cfg, other) == ["imitation.arrival_weight: 1.0 -> 3.0"]  # configs or their dicts
+    # a mix-up weight on an agent without mix-up is listed, and said to do nothing there
+    from avgen_policy.tools.ship_model import departures
+
+    wan = departures(load_config("av_wan", "cpu", {"augment": {"alpha": 0.3}}))
+    assert "augment.alpha: 1.0 -> 0.3 (no effect: augment.mixup is off)" in wan
+    assert "augment.alpha: 1.0 -> 0.3" in departures(load_config("av_gen", "cpu", {"augment": {"alpha": 0.3}}))
     shipped, _ = checkpoint.load(out / "ens.pt")
     assert checkpoint.is_ensemble(shipped) and [p["seed"] for p in shipped["members"]] == [0, 1]
     # members chosen differently: one --selected-by per run, in order, in the command that remakes it

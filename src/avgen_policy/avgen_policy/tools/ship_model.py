@@ -142,6 +142,10 @@ def plateau_text(result: dict | None) -> str:
     return f"{text}; {result['why']}"
 
 
+# Settings that act only while another is on: a card that lists one says when it does nothing.
+ONLY_WITH = {"augment.alpha": "augment.mixup", "augment.reverse_prob": "augment.reverse"}
+
+
 def departures(config) -> list[str]:
     """Every setting in which the shipped config departs from its ``paper`` preset (the thesis'
     sizes and recipe), as ``key: thesis value -> this value``; the run's bookkeeping (``train.*``,
@@ -152,7 +156,12 @@ def departures(config) -> list[str]:
         paper = load_config(config.name, "paper")
     except Exception:  # a config file that is gone or changed: the card says so instead of failing
         return ["(the paper preset of this config could not be loaded to compare)"]
-    return config_differences(paper, config)
+    mine = flat_values(config)
+    return [
+        line + (f" (no effect: {ONLY_WITH[key]} is off)" if key in ONLY_WITH and not mine[ONLY_WITH[key]] else "")
+        for line in config_differences(paper, config)
+        for key in [line.split(":", 1)[0]]
+    ]
 
 
 def imitated(cfg: dict, updates: int) -> int:
@@ -273,18 +282,20 @@ def lineage_total(provenance: dict, key: str) -> float:
 
 
 def init_line(provenance: dict) -> list[str]:
-    """A fine-tune's origin (``train.init``): which weights it began from and how they were trained."""
-    init = provenance.get("init")
-    if not init:
-        return []
-    src = init.get("provenance") or {}
-    trained = (
-        f"; they had trained {src['update']} updates, {src['decisions']:,} decisions, "
-        f"{src['wall_time_s'] / 60:.1f} min wall (seed {src['seed']}, `{src['source']}`, git {src['git'] or '?'})"
-        if src
-        else ""
-    )
-    return [f"- fine-tuned from: member {init['member']} of `{init['path']}` at git {init['git'] or '?'}{trained}"]
+    """A fine-tune's origin (``train.init``): which weights it began from and how they were
+    trained, then the weights those began from, to the run that started from random ones."""
+    lines, init, lead = [], provenance.get("init"), "- fine-tuned from"
+    while init:
+        src = init.get("provenance") or {}
+        trained = (
+            f"; they had trained {src['update']} updates, {src['decisions']:,} decisions, "
+            f"{src['wall_time_s'] / 60:.1f} min wall (seed {src['seed']}, `{src['source']}`, git {src['git'] or '?'})"
+            if src
+            else ""
+        )
+        lines.append(f"{lead}: member {init['member']} of `{init['path']}` at git {init['git'] or '?'}{trained}")
+        init, lead = src.get("init"), "  - which were fine-tuned from"
+    return lines
 
 
 def member_lines(card: dict, training_machine: str) -> list[str]:
