@@ -196,15 +196,12 @@ def _evaluate(args: argparse.Namespace, agent: str, label: str | None, checkpoin
     nproc = max(1, min(args.nproc, len(episodes)))
     chunks = [episodes[i::nproc] for i in range(nproc)]
     started = time.monotonic()
+    how = (args.goal_greedy, temperature, stop_offset)  # how the agent acts, the same in every process
     if nproc == 1:
-        how = (args.goal_greedy, temperature, stop_offset)
         results = [_slice((agent, episodes, args.envs, folder, args.seed, args.device, *how))]
     else:
         with get_context("spawn").Pool(nproc) as pool:
-            jobs = [
-                (agent, c, args.envs, folder, args.seed + i, args.device, args.goal_greedy, temperature, stop_offset)
-                for i, c in enumerate(chunks)
-            ]
+            jobs = [(agent, c, args.envs, folder, args.seed + i, args.device, *how) for i, c in enumerate(chunks)]
             results = pool.map(_slice, jobs)
             pool.close()  # let the workers exit on their own: terminate() leaks their semaphores (a warning)
             pool.join()
