@@ -22,10 +22,11 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState
+from rclpy.event_handler import EventHandler
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph import ROS2, NodeProcess
-from std_msgs.msg import String
+from std_msgs.msg import Int32, String
 
 from avgen_bringup.lifecycle_manager import LifecycleError, LifecycleManager
 from avgen_common.errors import AvgenError
@@ -195,6 +196,41 @@ def test_diagnostics_report_state_input_rates_and_warnings(world: World) -> None
     assert warned.level == b"\x01" and "warnings" in warned.message  # WARN in the window of the bad inputs
     assert values(warned)["most frequent warning"] == "5 x input refused: it starts with '!'"
     assert values(warned)["state"] == "active"
+
+
+def test_a_peer_with_incompatible_qos_or_type_is_warned_about_without_per_entity_event_handlers(
+    world: World,
+) -> None:
+    world.manager.startup(10.0)
+    told: list[str] = []
+    world.talker.warn = told.append  # what the node's diagnostics timer would log
+    # a best-effort publisher cannot serve the talker's reliable subscription; an Int32
+    # subscription on the talker's String output gets nothing
+    world.probe.create_publisher(String, "/lc_test/in", qos.SENSOR)
+    other = rclpy.Context()  # a participant of its own: DDS refuses two types for a topic in one
+    rclpy.init(context=other)
+    stranger = Node("lc_stranger", context=other)
+    try:
+        stranger.create_subscription(Int32, "/lc_test/out", lambda m: None, qos.COMMAND)
+
+        def warned() -> bool:
+            told.extend(world.talker.endpoints.check())
+            return any("reliable subscription" in t for t in told) and any("std_msgs/msg/Int32" in t for t in told)
+
+        assert world.spin_until(warned, 5.0), told
+    finally:
+        stranger.destroy_node()
+        other.try_shutdown()
+    assert "/lc_stranger" in next(t for t in told if "Int32" in t)
+    qos_warning = next(t for t in told if "reliable subscription" in t)
+    assert "/lc_probe" in qos_warning and "/lc_test/in" in qos_warning and "incompatible QoS" in qos_warning
+    n = len(told)
+    world.talker.endpoints.check()
+    assert len(told) == n  # once per peer, not once per check
+    assert world.echo("still served")  # the compatible publisher still gets through
+    # no QoS event handler of the talker's entities (rclpy's own included) is left for the executor
+    assert not any(isinstance(w, EventHandler) for w in world.talker.waitables)
+    assert all(not e.event_handlers for e in (*world.talker.publishers, *world.talker.subscriptions))
 
 
 def test_a_destroyed_node_leaves_the_graph() -> None:

@@ -6,9 +6,12 @@ A warm-up episode (seeded random, until the loop answers its first step) comes f
 timed. Prints JSON: ``loop_steps_per_second`` (steady state, low-level steps per wall second between
 consecutive steps), ``episode_steps_per_second`` (steps / episode wall time, resets included),
 ``p99_latency_ms`` (from the last observation message of a step to the action that answers it,
-as ``observation_to_action``) and ``stages`` (count, mean, p50, p99, max per stage of the loop, see
-:mod:`avgen_bringup.timing`). An observer records when each message arrives; it subscribes
-without deserialising (the stamp is read from the CDR header), so it adds little load.
+as ``observation_to_action``), ``stages`` (count, mean, p50, p99, max per stage of the loop, see
+:mod:`avgen_bringup.timing`) and ``cpu_ms_per_step`` (the CPU time each node's process spent per
+timed step, its middleware threads included, and the benchmark's own observer and client).
+
+An observer records when each message arrives; it subscribes without deserialising (the stamp is
+read from the CDR header) and without QoS event handlers, so it adds little load.
 """
 
 from __future__ import annotations
@@ -30,12 +33,14 @@ from sensor_msgs.msg import Image
 
 from avgen_bringup.episodes import EpisodeClient
 from avgen_bringup.lifecycle_manager import LifecycleError
+from avgen_bringup.memory import tree_cpu_seconds
 from avgen_bringup.stack import managed_graph, node_specs, parse_overrides
 from avgen_bringup.timing import STAGES, stage_latencies, steps_per_second
 from avgen_msgs.msg import AcousticGrid, BinauralAudio, DecisionRequest, DiscreteAction, Waypoint
 from avgen_msgs.srv import ResetEpisode
 from avgen_policy.checkpoint import load
 from avgen_ros import qos
+from avgen_ros.endpoints import drop_event_handlers, no_subscription_events
 from avgen_sim import kernels, machine
 from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS
@@ -71,7 +76,9 @@ class Observer:
         self.arrivals: dict[str, dict[float, float]] = {t: {} for t in TOPICS}
         self.recording = False
         for topic, (msg_type, profile) in TOPICS.items():
-            client.node.create_subscription(msg_type, topic, self._callback(topic), profile, raw=True)
+            client.node.create_subscription(
+                msg_type, topic, self._callback(topic), profile, raw=True, event_callbacks=no_subscription_events()
+            )
 
     def _callback(self, topic: str):
         seen = self.arrivals[topic]
@@ -134,7 +141,14 @@ def main(argv: list[str] | None = None) -> int:
             if done.returncode != 0:
                 raise AvgenError("the reference-path run of the benchmark failed (its errors are above)")
             ref = json.loads(Path(f"{tmp}/r.json").read_text())
-        keep = ("loop_steps_per_second", "episode_steps_per_second", "p99_latency_ms", "p50_latency_ms", "episodes")
+        keep = (
+            "loop_steps_per_second",
+            "episode_steps_per_second",
+            "p99_latency_ms",
+            "p50_latency_ms",
+            "cpu_ms_per_step",
+            "episodes",
+        )
         result["reference"] = {k: ref[k] for k in keep}
         result["speedup"] = {
             "loop_steps_per_second": _ratio(result["loop_steps_per_second"], ref["loop_steps_per_second"]),
@@ -165,6 +179,30 @@ def _ratio(a: float | None, b: float | None) -> float | None:
     return round(a / b, 2) if a and b else None
 
 
+BENCHMARK_PROCESS = "benchmark (observer, client)"
+
+
+def _cpu(supervisor) -> dict[str, tuple[int | None, float]]:
+    """(pid, CPU seconds) of each node's process tree and of this process."""
+    out = {}
+    for name in supervisor.procs:
+        pid = supervisor.pid(name)
+        out[name] = (pid, tree_cpu_seconds(pid) if pid is not None else 0.0)
+    out[BENCHMARK_PROCESS] = (os.getpid(), time.process_time())
+    return out
+
+
+def _cpu_per_step(before: dict, after: dict, steps: int) -> dict[str, float | None]:
+    """CPU ms per step per process between two :func:`_cpu` snapshots; None for a node that was
+    restarted (or not running) in between, whose count would be wrong; ``all`` sums the rest."""
+    out: dict[str, float | None] = {}
+    for name, (pid, t0) in before.items():
+        pid1, t1 = after.get(name, (None, 0.0))
+        out[name] = round(1000.0 * (t1 - t0) / steps, 2) if pid is not None and pid == pid1 and steps else None
+    out["all"] = round(sum(v for v in out.values() if v is not None), 2)
+    return out
+
+
 def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
     """One timed run of the five node processes, their kernels set to ``kernel_mode``, logs in ``out``."""
     os.environ[kernels.ENV_VAR] = kernel_mode  # the nodes inherit this process's environment
@@ -176,6 +214,7 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
     graph = managed_graph(node_specs(args.checkpoint, config_dir, waypoints, overrides), out / "logs", client, 10.0)
     try:
         observer = Observer(client)
+        drop_event_handlers(client.node)  # the observer's process shares the two cores: it must cost little
         try:
             graph.start(90.0)
         except LifecycleError as exc:
@@ -185,6 +224,7 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
         if not warm_up(client, observer, 30.0, graph.poll):
             print("warm-up: the loop did not answer a first step within 30 s; timing anyway", file=sys.stderr)
         observer.recording = True
+        cpu_before = _cpu(graph.supervisor)
         steps, wall, rows = 0, 0.0, []
         for i in range(args.episodes):
             r = client.run_episode(args.split, args.start + i, 300.0, graph.poll)
@@ -195,6 +235,7 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
             )
             print(f"episode {r.episode_id}: {r.num_actions} steps in {r.wall_s:.2f} s ({r.reason})", file=sys.stderr)
         observer.recording = False
+        cpu_after = _cpu(graph.supervisor)
     finally:
         graph.stop()
         client.close()
@@ -220,6 +261,7 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
         "p50_latency_ms": stages["observation_to_action"].get("p50_ms"),
         "stages": stages,
         "stage_definitions": {k: {"from": list(v[0]), "to": v[1]} for k, v in STAGES.items() if k in stages},
+        "cpu_ms_per_step": _cpu_per_step(cpu_before, cpu_after, steps),
         "restarts": graph.events,
         "kernels": kernel_mode,
         "machine": machine.describe(),

@@ -59,6 +59,29 @@ def label(cmdline: list[str], root: bool = False) -> str:
     return os.path.basename(cmdline[0]) if cmdline else "?"
 
 
+def cpu_seconds(pid: int, proc: Path = Path("/proc")) -> float | None:
+    """User plus system CPU time of ``pid`` (all its threads: rclpy's and the middleware's), in
+    seconds, or None if it has gone."""
+    try:
+        stat = (proc / str(pid) / "stat").read_text()
+    except OSError:
+        return None
+    fields = stat.rsplit(")", 1)[1].split()  # fields 14 and 15 of proc(5), after the command name
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def tree_cpu_seconds(root: int, proc: Path = Path("/proc")) -> float:
+    """:func:`cpu_seconds` summed over ``root`` and every process under it (a node under its
+    ``ros2 run`` wrapper)."""
+    tree = children(proc)
+    total, todo = 0.0, [root]
+    while todo:
+        pid = todo.pop()
+        total += cpu_seconds(pid, proc) or 0.0
+        todo.extend(tree.get(pid, []))
+    return total
+
+
 def cmdline(pid: int, proc: Path = Path("/proc")) -> list[str]:
     try:
         raw = (proc / str(pid) / "cmdline").read_bytes()

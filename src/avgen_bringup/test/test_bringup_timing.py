@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import os
 import struct
 
 import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Header
 
-from avgen_bringup.benchmark import header_stamp
+from avgen_bringup.benchmark import _cpu_per_step, header_stamp
+from avgen_bringup.memory import cpu_seconds, tree_cpu_seconds
 from avgen_bringup.stack import parse_overrides
 from avgen_bringup.supervisor import describe_exit
 from avgen_bringup.timing import stage_latencies, steps_per_second
@@ -83,3 +85,29 @@ def test_the_reference_run_gets_the_users_arguments_without_the_run_specific_one
         argv = _without(argv, flag)
     assert argv == ["--checkpoint", "av_wan", "--episodes", "2"]
     assert _ratio(100.0, 40.0) == 2.5 and _ratio(None, 4.0) is None and _ratio(3.0, 0.0) is None
+
+
+def _fake_proc(root, stats: dict[int, tuple[int, int, int]]):
+    """A /proc with ``pid -> (ppid, utime ticks, stime ticks)``; a command name with spaces and ')'."""
+    for pid, (ppid, ut, st) in stats.items():
+        d = root / str(pid)
+        d.mkdir()
+        fields = ["S", str(ppid)] + ["0"] * 9 + [str(ut), str(st)] + ["0"] * 30
+        (d / "stat").write_text(f"{pid} (py thon) x) " + " ".join(fields) + "\n")
+    return root
+
+
+def test_cpu_of_a_node_counts_its_whole_process_tree(tmp_path) -> None:
+    tick = os.sysconf("SC_CLK_TCK")
+    proc = _fake_proc(tmp_path, {10: (1, 3 * tick, tick), 11: (10, 2 * tick, 0), 12: (99, 50 * tick, 0)})
+    assert cpu_seconds(10, proc) == pytest.approx(4.0)
+    assert tree_cpu_seconds(10, proc) == pytest.approx(6.0)  # the wrapper and the node under it
+    assert cpu_seconds(13, proc) is None  # gone
+
+
+def test_cpu_per_step_leaves_out_a_node_restarted_between_the_snapshots() -> None:
+    before = {"sim_node": (10, 1.0), "planner_node": (20, 2.0), "policy_node": (None, 0.0)}
+    after = {"sim_node": (10, 1.5), "planner_node": (21, 0.1), "policy_node": (30, 0.5)}
+    out = _cpu_per_step(before, after, 100)
+    assert out == {"sim_node": 5.0, "planner_node": None, "policy_node": None, "all": 5.0}
+    assert _cpu_per_step(before, after, 0)["sim_node"] is None  # no timed step: no figure

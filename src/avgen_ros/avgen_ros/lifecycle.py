@@ -16,7 +16,10 @@ the reason in its heartbeat's ``message``, so a lifecycle manager can say what w
 
 Every node reports its health on /diagnostics (``diagnostic_msgs/DiagnosticArray``, every
 ``diagnostics_period`` s): per input topic the message rate and callback latency, the inputs it
-refused (bad messages), and node-specific values such as cache sizes.
+refused (bad messages), and node-specific values such as cache sizes. With each report it also
+checks its topics' peers (:class:`avgen_ros.endpoints.EndpointWatch`) and warns about one whose QoS
+or type cannot match; its publishers and subscriptions carry no QoS event handlers of their own
+(each would be checked on every wake-up of the executor).
 
 Every node publishes an ``avgen_msgs/Heartbeat`` every ``heartbeat_period`` seconds of wall
 clock from its own executor, in every state: a manager that stops hearing an active node knows
@@ -48,6 +51,7 @@ from rclpy.lifecycle import Node as RclpyLifecycleNode
 from avgen_common.errors import AvgenError
 from avgen_msgs.msg import Heartbeat
 from avgen_ros import faults, qos
+from avgen_ros.endpoints import EndpointWatch, drop_event_handlers, no_publisher_events, no_subscription_events
 from avgen_ros.health import NodeHealth
 from avgen_ros.node import RateLimitedWarnings
 
@@ -81,8 +85,10 @@ class LifecycleNode(RclpyLifecycleNode):
 
     def __init__(self, name: str, **kwargs: Any) -> None:
         super().__init__(name, **kwargs)
+        drop_event_handlers(self)  # rclpy's own entities' (EndpointWatch warns instead)
         self.health = NodeHealth(time.monotonic())
         self.warn = RateLimitedWarnings(self, count=self.health.refused)
+        self.endpoints = EndpointWatch(self, self.warn)
         self.autostart = bool(
             self.declare_parameter(
                 "autostart",
@@ -105,7 +111,9 @@ class LifecycleNode(RclpyLifecycleNode):
         self._lifecycle_pubs: list = []
         self._failure = ""
         self._sequence = 0
-        self._heartbeat = self.create_publisher(Heartbeat, HEARTBEAT_TOPIC, qos.HEARTBEAT)
+        self._heartbeat = self.create_publisher(
+            Heartbeat, HEARTBEAT_TOPIC, qos.HEARTBEAT, event_callbacks=no_publisher_events()
+        )
         self.create_timer(period, self._beat, clock=Clock(clock_type=ClockType.STEADY_TIME))
         diagnostics_period = float(
             self.declare_parameter(
@@ -116,7 +124,9 @@ class LifecycleNode(RclpyLifecycleNode):
                 ),
             ).value
         )
-        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, qos.COMMAND)
+        self._diagnostics = self.create_publisher(
+            DiagnosticArray, DIAGNOSTICS_TOPIC, qos.COMMAND, event_callbacks=no_publisher_events()
+        )
         self.create_timer(diagnostics_period, self._report, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._faults = faults.from_environment(name)  # the test hook; None unless AVGEN_FAULTS is set
         self._delayed: list[tuple[float, Callable[[Any], None], Any]] = []  # (due, deliver, message)
@@ -148,7 +158,7 @@ class LifecycleNode(RclpyLifecycleNode):
     # -- entities ---------------------------------------------------------------------------------
     def publisher(self, msg_type, topic: str, qos_profile):
         """A lifecycle publisher: publishes only while the node is active."""
-        pub = self.create_lifecycle_publisher(msg_type, topic, qos_profile)
+        pub = self.create_lifecycle_publisher(msg_type, topic, qos_profile, event_callbacks=no_publisher_events())
         self._lifecycle_pubs.append(pub)
         return pub
 
@@ -163,7 +173,9 @@ class LifecycleNode(RclpyLifecycleNode):
             finally:
                 health.message(topic, time.perf_counter() - t0)
 
-        sub = self.create_subscription(msg_type, topic, self._with_faults(timed), qos_profile)
+        sub = self.create_subscription(
+            msg_type, topic, self._with_faults(timed), qos_profile, event_callbacks=no_subscription_events()
+        )
         self._made.append((self.destroy_subscription, sub))
         return sub
 
@@ -321,6 +333,10 @@ class LifecycleNode(RclpyLifecycleNode):
 
     # -- diagnostics ------------------------------------------------------------------------------
     def _report(self) -> None:
+        try:
+            self.endpoints.check()  # peers with incompatible QoS or types, once per report
+        except RCLError:  # the context is shutting down
+            return
         state = self._state_machine.current_state[1]
         try:
             extra = self.diagnostic_values() if self.is_active else {}

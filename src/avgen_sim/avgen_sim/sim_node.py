@@ -230,12 +230,20 @@ class SimNode(LifecycleNode):
     # -- publishing -------------------------------------------------------------------------------
     def publish(self, obs) -> None:
         t = convert.stamp(obs.stamp)
-        self.pub_clock.publish(ClockMsg(clock=t))
-        self.publish_status()  # first: nodes start a new map on a new episode before its first data
+        # What the loop waits on goes out first (each message wakes its subscribers, and on two
+        # cores they compete with this node); a new or ended episode's status still comes first,
+        # so that nodes start a new map before the episode's first data.
+        news = self.sim.status.step == 0 or not self.sim.running
+        if news:
+            self.pub_clock.publish(ClockMsg(clock=t))
+            self.publish_status()
         self.pub_odom.publish(convert.pose_to_odom(obs.pose, t, self.odom_frame, self.base_frame))
-        self.pub_info.publish(convert.camera_info(self.sim.library.camera, t, self.camera_frame))
         self.pub_depth.publish(convert.depth_to_msg(obs.depth, t, self.camera_frame))
         self.pub_audio.publish(convert.audio_to_msg(obs.audio, self.sim.audio.sample_rate, t, self.base_frame))
+        self.pub_info.publish(convert.camera_info(self.sim.library.camera, t, self.camera_frame))
+        if not news:
+            self.pub_clock.publish(ClockMsg(clock=t))
+            self.publish_status()
         now = time.monotonic()
         if not self.sim.running or self.sim.status.step == 0 or now - self.last_visuals >= self.visuals_period:
             self.publish_visuals(t)
