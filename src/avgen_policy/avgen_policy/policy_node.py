@@ -9,12 +9,13 @@ stale data. A repeated request (the planner's retry) gets the same answer again;
 advances once per decision and is reset when /avgen/episode announces a new episode.
 AV-NAV checkpoints: publishes /avgen/action (DiscreteAction) for every step (audio + depth).
 
-Episodes: the simulator publishes /avgen/episode first at every step, but messages on different
-topics arrive in no guaranteed order. Once the node has seen an /avgen/episode message it decides
-on a stamp only after the status of that stamp has arrived, so the GRU state is always reset
-before the first decision of a new episode, and a new episode forgets only what is stamped before
-its start (nothing of the new episode that arrived early is lost). Without /avgen/episode (a real
-robot, a bag without it) it decides as soon as the sensor data of the stamp are in.
+Episodes: the simulator publishes /avgen/episode at every step (first at an episode's first
+step), but messages on different topics arrive in no guaranteed order. Once the node has seen an
+/avgen/episode message it decides on a stamp only after the status of that stamp has arrived, so
+the GRU state is always reset before the first decision of a new episode, and a new episode
+forgets only what is stamped before its start (nothing of the new episode that arrived early is
+lost). Without /avgen/episode (a real robot, a bag without it) it decides as soon as the sensor
+data of the stamp are in.
 
 The stamp-by-stamp bookkeeping is avgen_perception.sync.DecisionSync (ROS-free, unit-tested).
 
