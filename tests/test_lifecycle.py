@@ -22,7 +22,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState
-from rclpy.event_handler import EventHandler
+from rclpy.event_handler import EventHandler, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph import ROS2, NodeProcess
@@ -31,6 +31,7 @@ from std_msgs.msg import Int32, String
 from avgen_bringup.lifecycle_manager import LifecycleError, LifecycleManager
 from avgen_common.errors import AvgenError
 from avgen_ros import qos
+from avgen_ros.endpoints import drop_event_handlers
 from avgen_ros.lifecycle import LifecycleNode
 from avgen_ros.spin import spin_until
 
@@ -203,7 +204,7 @@ def test_a_peer_with_incompatible_qos_or_type_is_warned_about_without_per_entity
 ) -> None:
     world.manager.startup(10.0)
     told: list[str] = []
-    world.talker.warn = told.append  # what the node's diagnostics timer would log
+    world.talker.endpoints.warn = told.append  # what the node logs, from its timer or from here
     # a best-effort publisher cannot serve the talker's reliable subscription; an Int32
     # subscription on the talker's String output gets nothing
     world.probe.create_publisher(String, "/lc_test/in", qos.SENSOR)
@@ -214,7 +215,7 @@ def test_a_peer_with_incompatible_qos_or_type_is_warned_about_without_per_entity
         stranger.create_subscription(Int32, "/lc_test/out", lambda m: None, qos.COMMAND)
 
         def warned() -> bool:
-            told.extend(world.talker.endpoints.check())
+            world.talker.endpoints.check()
             return any("reliable subscription" in t for t in told) and any("std_msgs/msg/Int32" in t for t in told)
 
         assert world.spin_until(warned, 5.0), told
@@ -231,6 +232,16 @@ def test_a_peer_with_incompatible_qos_or_type_is_warned_about_without_per_entity
     # no QoS event handler of the talker's entities (rclpy's own included) is left for the executor
     assert not any(isinstance(w, EventHandler) for w in world.talker.waitables)
     assert all(not e.event_handlers for e in (*world.talker.publishers, *world.talker.subscriptions))
+    # a handler given on purpose is kept
+    mine = world.talker.create_subscription(
+        String,
+        "/lc_test/watched",
+        lambda m: None,
+        qos.COMMAND,
+        event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda e: None, use_default_callbacks=False),
+    )
+    assert drop_event_handlers(world.talker) == 0
+    assert len(mine.event_handlers) == 1 and mine.event_handlers[0] in list(world.talker.waitables)
 
 
 def test_a_destroyed_node_leaves_the_graph() -> None:

@@ -44,17 +44,24 @@ def type_name(msg_type: type) -> str:
     return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
 
 
+def _is_default(handler) -> bool:
+    """Whether an event handler is one of rclpy's defaults (a callback given on purpose stays)."""
+    return getattr(getattr(handler, "callback", None), "__name__", "").startswith("_default_")
+
+
 def drop_event_handlers(node: Node) -> int:
-    """Remove the default event handlers of entities made without :func:`no_publisher_events`
-    (rclpy's own: /parameter_events, the sim-time /clock subscription); returns how many."""
+    """Remove rclpy's default event handlers from entities made without
+    :func:`no_publisher_events` (rclpy's own: /parameter_events, the sim-time /clock
+    subscription); returns how many."""
     dropped = 0
     for entity in (*node.publishers, *node.subscriptions):
-        handlers = list(getattr(entity, "event_handlers", []) or [])
+        handlers = [h for h in getattr(entity, "event_handlers", None) or [] if _is_default(h)]
         for h in handlers:
             node.remove_waitable(h)
             h.destroy()
         if handlers:
-            entity.event_handlers = []  # destroy_publisher/subscription iterate this list
+            # destroy_publisher/subscription iterate this list
+            entity.event_handlers = [h for h in entity.event_handlers if h not in handlers]
             dropped += len(handlers)
     return dropped
 
@@ -74,27 +81,29 @@ class EndpointWatch:
     def check(self) -> list[str]:
         """One pass over the node's topics; returns the warnings it gave."""
         drop_event_handlers(self.node)  # entities rclpy made since the last pass
+        node = self.node
+        sides = (
+            ("publisher", node.subscriptions, node.count_publishers, node.get_publishers_info_by_topic),
+            ("subscription", node.publishers, node.count_subscribers, node.get_subscriptions_info_by_topic),
+        )
         out: list[str] = []
-        for sub in list(self.node.subscriptions):
-            topic = sub.topic_name
-            n = self.node.count_publishers(topic)
-            if self._counts.get(("sub", topic)) == n:
-                continue
-            peers = self.node.get_publishers_info_by_topic(topic)
-            if _settled(peers):
-                self._counts[("sub", topic)] = n
-            for peer in peers:
-                out += self._compare(topic, sub.msg_type, peer, "publisher", peer.qos_profile, sub.qos_profile)
-        for pub in list(self.node.publishers):
-            topic = pub.topic_name
-            n = self.node.count_subscribers(topic)
-            if self._counts.get(("pub", topic)) == n:
-                continue
-            peers = self.node.get_subscriptions_info_by_topic(topic)
-            if _settled(peers):
-                self._counts[("pub", topic)] = n
-            for peer in peers:
-                out += self._compare(topic, pub.msg_type, peer, "subscription", pub.qos_profile, peer.qos_profile)
+        for role, entities, count, infos in sides:
+            for entity in list(entities):
+                topic = entity.topic_name
+                n = count(topic)
+                if self._counts.get((role, topic)) == n:
+                    continue
+                peers = infos(topic)
+                if _settled(peers):
+                    self._counts[(role, topic)] = n
+                for peer in peers:
+                    # the publisher's profile offers, the subscription's requests
+                    offered, requested = (
+                        (peer.qos_profile, entity.qos_profile)
+                        if role == "publisher"
+                        else (entity.qos_profile, peer.qos_profile)
+                    )
+                    out += self._compare(topic, entity.msg_type, peer, role, offered, requested)
         for text in out:
             self.warn(text)
         return out

@@ -337,6 +337,8 @@ class LifecycleNode(RclpyLifecycleNode):
             self.endpoints.check()  # peers with incompatible QoS or types, once per report
         except RCLError:  # the context is shutting down
             return
+        except Exception as exc:  # a graph query that failed: the report goes out all the same
+            self.warn(f"peer check failed: {exc!r}")
         state = self._state_machine.current_state[1]
         try:
             extra = self.diagnostic_values() if self.is_active else {}

@@ -231,8 +231,9 @@ class SimNode(LifecycleNode):
     def publish(self, obs) -> None:
         t = convert.stamp(obs.stamp)
         # What the loop waits on goes out first (each message wakes its subscribers, and on two
-        # cores they compete with this node); a new or ended episode's status still comes first,
-        # so that nodes start a new map before the episode's first data.
+        # cores they compete with this node): the data, then the status, which the planner and
+        # the policy wait for before acting on a stamp; then /clock and camera info. A new or
+        # ended episode's status comes before the data, so that nodes start a new map first.
         news = self.sim.status.step == 0 or not self.sim.running
         if news:
             self.pub_clock.publish(ClockMsg(clock=t))
@@ -240,10 +241,10 @@ class SimNode(LifecycleNode):
         self.pub_odom.publish(convert.pose_to_odom(obs.pose, t, self.odom_frame, self.base_frame))
         self.pub_depth.publish(convert.depth_to_msg(obs.depth, t, self.camera_frame))
         self.pub_audio.publish(convert.audio_to_msg(obs.audio, self.sim.audio.sample_rate, t, self.base_frame))
-        self.pub_info.publish(convert.camera_info(self.sim.library.camera, t, self.camera_frame))
         if not news:
-            self.pub_clock.publish(ClockMsg(clock=t))
             self.publish_status()
+            self.pub_clock.publish(ClockMsg(clock=t))
+        self.pub_info.publish(convert.camera_info(self.sim.library.camera, t, self.camera_frame))
         now = time.monotonic()
         if not self.sim.running or self.sim.status.step == 0 or now - self.last_visuals >= self.visuals_period:
             self.publish_visuals(t)
