@@ -73,13 +73,17 @@ def cpu_seconds(pid: int, proc: Path = Path("/proc")) -> float | None:
 def tree_cpu_seconds(root: int, proc: Path = Path("/proc")) -> float:
     """:func:`cpu_seconds` summed over ``root`` and every process under it (a node under its
     ``ros2 run`` wrapper)."""
-    tree = children(proc)
-    total, todo = 0.0, [root]
+    return sum(cpu_seconds(pid, proc) or 0.0 for pid in descendants(root, children(proc)))
+
+
+def descendants(root: int, tree: dict[int, list[int]]) -> list[int]:
+    """``root`` and every process under it, from a :func:`children` map."""
+    pids, todo = [], [root]
     while todo:
         pid = todo.pop()
-        total += cpu_seconds(pid, proc) or 0.0
+        pids.append(pid)
         todo.extend(tree.get(pid, []))
-    return total
+    return pids
 
 
 def cmdline(pid: int, proc: Path = Path("/proc")) -> list[str]:
@@ -175,11 +179,7 @@ WRAPPER = "ros2 run wrappers"  # `ros2 run` waits on its node's process: counted
 def sample(root: int, t: float, steps: int, series: dict[str, Series], proc: Path = Path("/proc")) -> None:
     """One sample of every process under ``root`` into ``series`` (by label)."""
     tree = children(proc)
-    pids, todo = [], [root]
-    while todo:
-        pid = todo.pop()
-        pids.append(pid)
-        todo.extend(tree.get(pid, []))
+    pids = descendants(root, tree)
     labels = {pid: label(cmdline(pid, proc), pid == root) for pid in pids}
     groups: dict[str, list[tuple[int, float, float]]] = {}
     for pid in pids:

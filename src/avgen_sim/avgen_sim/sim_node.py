@@ -230,10 +230,8 @@ class SimNode(LifecycleNode):
     # -- publishing -------------------------------------------------------------------------------
     def publish(self, obs) -> None:
         t = convert.stamp(obs.stamp)
-        # What the loop waits on goes out first (each message wakes its subscribers, and on two
-        # cores they compete with this node): the data, then the status, which the planner and
-        # the policy wait for before acting on a stamp; then /clock and camera info. A new or
-        # ended episode's status comes before the data, so that nodes start a new map first.
+        # What the loop waits on goes first: the data, then the status (the planner and policy wait
+        # on it), then /clock and camera info; a new or ended episode's status comes before all.
         news = self.sim.status.step == 0 or not self.sim.running
         if news:
             self.pub_clock.publish(ClockMsg(clock=t))
@@ -246,7 +244,7 @@ class SimNode(LifecycleNode):
             self.pub_clock.publish(ClockMsg(clock=t))
         self.pub_info.publish(convert.camera_info(self.sim.library.camera, t, self.camera_frame))
         now = time.monotonic()
-        if not self.sim.running or self.sim.status.step == 0 or now - self.last_visuals >= self.visuals_period:
+        if news or now - self.last_visuals >= self.visuals_period:
             self.publish_visuals(t)
             self.last_visuals = now
         self.last_publish = now
