@@ -1,14 +1,16 @@
-"""What rclpy costs per delivered message, and whether its EventsExecutor delivers at all (the
-figures of docs/performance.md, "The closed loop"). Prints JSON.
+"""What rclpy costs per delivered message, on its SingleThreadedExecutor and on its EventsExecutor
+(the figures of docs/performance.md, "The closed loop"). Prints JSON.
 
   tools/run python tools/probes/rclpy_overhead.py [--messages 500]
 
-A publisher process sends small messages at 200 Hz to a subscriber in this process, which spins a
-SingleThreadedExecutor and reports its CPU time (all threads) per message: alone, with 8 more
-publishers and 8 more subscriptions (a node of the loop has about that many), and with those
-entities made without rclpy's default QoS event handlers. Then rclpy's EventsExecutor spins one
-subscriber in a process of its own while the same messages are sent: it reports how many it took,
-and the share of a core it used once they had all been sent (the process is killed then).
+A publisher process sends small messages at 200 Hz to a subscriber in this process, which spins
+an executor with ``spin_once`` and reports its CPU time (all threads) per message: alone, with 8
+more publishers and 8 more subscriptions (a node of the loop has about that many), and with those
+entities made without rclpy's default QoS event handlers; on the SingleThreadedExecutor and on
+the EventsExecutor (what ``avgen_ros.executor`` spins). Then the EventsExecutor's ``spin()``
+serves one subscriber in a process of its own while the same messages are sent: it reports how
+many it took, and the share of a core it used once they had all been sent (the process is killed
+then; in these wheels that ``spin()`` takes nothing and never returns, ``spin_once`` works).
 """
 
 from __future__ import annotations
@@ -41,10 +43,11 @@ def _publish(domain: int, count: int, rate: float) -> None:
     rclpy.try_shutdown()
 
 
-def _subscriber(extra: int, handlers: bool, count: int) -> dict:
+def _subscriber(extra: int, handlers: bool, count: int, events: bool = False) -> dict:
     import rclpy
     from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from std_msgs.msg import Header, String
 
@@ -63,7 +66,7 @@ def _subscriber(extra: int, handlers: bool, count: int) -> dict:
     )
     publisher.start()
     try:
-        ex = SingleThreadedExecutor(context=context)
+        ex = (EventsExecutor if events else SingleThreadedExecutor)(context=context)
         ex.add_node(node)
         deadline = time.monotonic() + 60.0
         while got[0] < 100 and time.monotonic() < deadline:
@@ -141,7 +144,12 @@ def main() -> None:
             "plus_8_publishers_8_subscriptions": _subscriber(8, True, args.messages),
             "plus_8_and_8_without_qos_event_handlers": _subscriber(8, False, args.messages),
         },
-        "events_executor_one_subscription": _events_case(args.messages),
+        "events_executor_spin_once": {
+            "one_subscription": _subscriber(0, True, args.messages, events=True),
+            "plus_8_publishers_8_subscriptions": _subscriber(8, True, args.messages, events=True),
+            "plus_8_and_8_without_qos_event_handlers": _subscriber(8, False, args.messages, events=True),
+        },
+        "events_executor_spin_one_subscription": _events_case(args.messages),
     }
     print(json.dumps(out, indent=1))
 

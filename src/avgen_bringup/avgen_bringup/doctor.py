@@ -78,6 +78,8 @@ def check_dds(timeout_s: float = 10.0) -> Check:
     import rclpy
     from std_msgs.msg import String
 
+    from avgen_ros.executor import make_executor
+
     domain = os.environ.get("ROS_DOMAIN_ID", "0")
     rmw = os.environ.get("RMW_IMPLEMENTATION", "default")
     context = rclpy.Context()
@@ -87,7 +89,7 @@ def check_dds(timeout_s: float = 10.0) -> Check:
         got: list[str] = []
         node.create_subscription(String, "/avgen_doctor/ping", lambda m: got.append(m.data), 10)
         pub = node.create_publisher(String, "/avgen_doctor/ping", 10)
-        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor = make_executor(context=context)
         executor.add_node(node)
         deadline = time.monotonic() + timeout_s
         while not got and time.monotonic() < deadline:

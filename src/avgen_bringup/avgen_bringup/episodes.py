@@ -15,13 +15,13 @@ import rclpy
 from action_msgs.msg import GoalStatus
 from nav_msgs.msg import Path
 from rclpy.action import ActionClient
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from avgen_msgs.action import FindSound
 from avgen_msgs.msg import EpisodeStatus
 from avgen_msgs.srv import ResetEpisode
 from avgen_ros import qos
+from avgen_ros.executor import make_executor
 from avgen_ros.spin import spin_until
 
 RUNNING, SUCCEEDED, FAILED = 0, 1, 2
@@ -51,7 +51,7 @@ class EpisodeClient:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         self.reset_client = self.node.create_client(ResetEpisode, "/avgen/reset_episode")
         self.find_sound_client = ActionClient(self.node, FindSound, "/avgen/find_sound")

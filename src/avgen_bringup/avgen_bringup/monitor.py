@@ -18,10 +18,10 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from avgen_ros import qos
+from avgen_ros.executor import make_executor
 from avgen_sim.cli import tool
 
 LEVELS = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     context = rclpy.Context()
     rclpy.init(context=context)
     node = Node("avgen_monitor", context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context=context)
     executor.add_node(node)
     latest: dict[str, dict[str, str]] = {}
 

@@ -35,7 +35,6 @@ import numpy as np
 import rclpy
 from ament_index_python.packages import get_package_share_directory
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -50,6 +49,7 @@ from avgen_perception.occupancy import OccupancyMap
 from avgen_planner.planner import navigable_mask, waypoint_offset
 from avgen_policy.checkpoint import load
 from avgen_ros import convert, qos
+from avgen_ros.executor import make_executor
 from avgen_ros.spin import spin_until
 from avgen_sim.cli import tool
 from avgen_sim.errors import AvgenError
@@ -193,7 +193,7 @@ class Driver:
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = Node("avgen_replay", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         n = self.node
         self.waypoints = waypoints

@@ -17,6 +17,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from avgen_common.errors import AvgenError
+from avgen_ros.executor import spin
 
 
 def run(make_node: Callable[..., Node], argv: list[str] | None = None, doc: str | None = None) -> int:
@@ -30,7 +31,7 @@ def run(make_node: Callable[..., Node], argv: list[str] | None = None, doc: str 
         node = make_node()
         if hasattr(node, "autostart_transitions"):  # a lifecycle node: configure + activate unless
             node.autostart_transitions()  # autostart is off
-        rclpy.spin(node)
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:

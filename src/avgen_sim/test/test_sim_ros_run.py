@@ -18,7 +18,7 @@ def test_the_shutdown_race_of_a_ctrl_c_is_a_clean_stop(monkeypatch):
         rclpy.shutdown()  # what the deferred signal handler does
         raise RCLError("failed to initialize wait set: the given context is not valid")
 
-    monkeypatch.setattr(ros_node.rclpy, "spin", spin_into_the_race)
+    monkeypatch.setattr(ros_node, "spin", spin_into_the_race)
     assert ros_node.run(lambda: Node("race_probe"), ["race_probe"]) == 0
 
 
@@ -26,6 +26,6 @@ def test_an_rcl_error_while_running_is_not_swallowed(monkeypatch):
     def failing_spin(node):
         raise RCLError("failed to take a message")
 
-    monkeypatch.setattr(ros_node.rclpy, "spin", failing_spin)
+    monkeypatch.setattr(ros_node, "spin", failing_spin)
     with pytest.raises(RCLError, match="failed to take a message"):
         ros_node.run(lambda: Node("error_probe"), ["error_probe"])
