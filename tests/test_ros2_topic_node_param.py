@@ -478,7 +478,10 @@ def test_param_set_changes_what_planner_node_does(tmp_path: Path):
                 for name in ("planner.max_actions", "sync.tolerance")
             ]
         )
-        assert [r.stdout for r in after] == ["Integer value is: 10\n", "Double value is: 0.02\n"]
+        assert [r.stdout for r in after] == ["Integer value is: 10\n", "Double value is: 0.02\n"], (
+            [r.stderr for r in after],
+            planner.log(),
+        )
         assert planner.alive(), planner.log()
     finally:
         probe.close()
