@@ -7,10 +7,11 @@ A publisher process sends small messages at 200 Hz to a subscriber in this proce
 an executor with ``spin_once`` and reports its CPU time (all threads) per message: alone, with 8
 more publishers and 8 more subscriptions (a node of the loop has about that many), and with those
 entities made without rclpy's default QoS event handlers; on the SingleThreadedExecutor and on
-the EventsExecutor (what ``avgen_ros.executor`` spins). Then the EventsExecutor's ``spin()``
-serves one subscriber in a process of its own while the same messages are sent: it reports how
-many it took, and the share of a core it used once they had all been sent (the process is killed
-then; in these wheels that ``spin()`` takes nothing and never returns, ``spin_once`` works).
+the EventsExecutor (what ``avgen_ros.executor`` spins). Then the EventsExecutor's ``spin()``, and
+its ``spin_once()`` without a timeout, serve one subscriber in a process of their own while the
+same messages are sent: each reports how many it took, and the share of a core it used once they
+had all been sent (the process is killed then: in these wheels neither takes anything or
+returns; with a timeout ``spin_once`` works).
 """
 
 from __future__ import annotations
@@ -83,9 +84,10 @@ def _subscriber(extra: int, handlers: bool, count: int, events: bool = False) ->
         context.try_shutdown()
 
 
-def _events_spin(domain: int, taken) -> None:
-    """A subscriber spun by rclpy's EventsExecutor, counting into ``taken`` (the parent kills it:
-    in these wheels its spin never returns)."""
+def _events_spin(domain: int, taken, how: str) -> None:
+    """A subscriber spun by rclpy's EventsExecutor without a deadline (``how``: ``spin`` or
+    ``spin_once``, no timeout), counting into ``taken`` (the parent kills it: in these wheels
+    neither returns)."""
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -102,16 +104,17 @@ def _events_spin(domain: int, taken) -> None:
     node.create_subscription(Header, "/overhead_probe", on_message, 10)
     ex = EventsExecutor()
     ex.add_node(node)
-    ex.spin()
+    while True:
+        ex.spin() if how == "spin" else ex.spin_once()
 
 
-def _events_case(count: int) -> dict:
+def _events_case(count: int, how: str) -> dict:
     from avgen_bringup.memory import cpu_seconds
 
     spawn = mp.get_context("spawn")
     domain = int(os.environ["ROS_DOMAIN_ID"])
     taken = spawn.Value("i", 0)
-    child = spawn.Process(target=_events_spin, args=(domain, taken), daemon=True)
+    child = spawn.Process(target=_events_spin, args=(domain, taken, how), daemon=True)
     child.start()
     publisher = spawn.Process(target=_publish, args=(domain, count, 200.0), daemon=True)
     publisher.start()
@@ -149,7 +152,8 @@ def main() -> None:
             "plus_8_publishers_8_subscriptions": _subscriber(8, True, args.messages, events=True),
             "plus_8_and_8_without_qos_event_handlers": _subscriber(8, False, args.messages, events=True),
         },
-        "events_executor_spin_one_subscription": _events_case(args.messages),
+        "events_executor_spin_one_subscription": _events_case(args.messages, "spin"),
+        "events_executor_spin_once_without_timeout_one_subscription": _events_case(args.messages, "spin_once"),
     }
     print(json.dumps(out, indent=1))
 

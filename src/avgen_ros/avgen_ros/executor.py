@@ -6,10 +6,11 @@ several times per low-level step. rclpy's EventsExecutor (``rclpy.experimental``
 each entity's events as the middleware reports them and costs less than half as much per
 delivered message (``tools/probes/rclpy_overhead.py``; docs/performance.md, "The closed loop").
 
-In these wheels (rclpy 7.1 of Jazzy) its ``spin()`` takes no message and never returns, not even
-after ``rclpy.shutdown()``; ``spin_once()`` works (messages, timers, services, clients, lifecycle
-transitions, exceptions raised by callbacks). So :func:`spin` runs it with ``spin_once`` until the
-context shuts down. It also ignores callback groups: no AV-GeN node uses them.
+In these wheels (rclpy 7.1 of Jazzy) it fails only when asked to wait without a deadline: ``spin()``
+and ``spin_once()`` with no timeout take no message and never return, not even after
+``rclpy.shutdown()``. With a finite timeout it works (messages, timers, services, clients,
+lifecycle transitions, exceptions raised by callbacks). So :func:`spin` runs ``spin_once`` with a
+timeout until the context shuts down. It also ignores callback groups: no AV-GeN node uses them.
 
 ``AVGEN_EXECUTOR=single`` (the environment of the node or client) selects rclpy's
 SingleThreadedExecutor instead, e.g. to compare the two or to rule the executor out.
