@@ -8,7 +8,9 @@ consecutive steps), ``episode_steps_per_second`` (steps / episode wall time, res
 ``p99_latency_ms`` (from the last observation message of a step to the action that answers it,
 as ``observation_to_action``), ``stages`` (count, mean, p50, p99, max per stage of the loop, see
 :mod:`avgen_bringup.timing`) and ``cpu_ms_per_step`` (the CPU time each node's process spent per
-timed step, its middleware threads included, and the benchmark's own observer and client).
+timed step, its middleware threads included, and the benchmark's own observer and client);
+``executor`` names the rclpy executor all of them spin (``AVGEN_EXECUTOR``, see
+:mod:`avgen_ros.executor`).
 
 An observer records when each message arrives; it subscribes without deserialising (the stamp is
 read from the CDR header) and without QoS event handlers, so it adds little load.
@@ -41,6 +43,7 @@ from avgen_msgs.srv import ResetEpisode
 from avgen_policy.checkpoint import load
 from avgen_ros import qos
 from avgen_ros.endpoints import drop_event_handlers, no_subscription_events
+from avgen_ros.executor import executor_name
 from avgen_sim import kernels, machine
 from avgen_sim.cli import tool
 from avgen_sim.episodes import EPISODE_SPLITS
@@ -264,6 +267,7 @@ def measure(args: argparse.Namespace, kernel_mode: str, out: Path) -> dict:
         "cpu_ms_per_step": _cpu_per_step(cpu_before, cpu_after, steps),
         "restarts": graph.events,
         "kernels": kernel_mode,
+        "executor": executor_name(),  # AVGEN_EXECUTOR: what the nodes and the observer spin
         "machine": machine.describe(),
     }
     return result

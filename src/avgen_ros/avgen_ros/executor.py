@@ -22,16 +22,22 @@ import os
 
 from rclpy.executors import SingleThreadedExecutor
 
+from avgen_common.errors import AvgenError
+
 EXECUTORS = ("events", "single")
 ENV = "AVGEN_EXECUTOR"
 SPIN_TICK = 0.25  # seconds one spin_once may wait: how soon a shutdown is seen without a wake-up
+
+
+class ExecutorChoiceError(AvgenError, ValueError):
+    """``AVGEN_EXECUTOR`` names no executor (tools and nodes print it as one line)."""
 
 
 def executor_name() -> str:
     """``events`` (default) or ``single``, from ``AVGEN_EXECUTOR``; a clear error for anything else."""
     name = os.environ.get(ENV, "").strip().lower() or "events"
     if name not in EXECUTORS:
-        raise ValueError(f"{ENV}={os.environ[ENV]!r}: expected one of {', '.join(EXECUTORS)}")
+        raise ExecutorChoiceError(f"{ENV}={os.environ[ENV]!r}: expected one of {', '.join(EXECUTORS)} (unset: events)")
     return name
 
 

@@ -22,8 +22,8 @@ def test_the_events_executor_is_the_default_and_the_switch_picks_the_other(monke
     monkeypatch.setenv(ex.ENV, " Single ")
     assert ex.executor_name() == "single"
     monkeypatch.setenv(ex.ENV, "multi")
-    with pytest.raises(ValueError, match="AVGEN_EXECUTOR='multi': expected one of events, single"):
-        ex.executor_name()
+    with pytest.raises(ex.ExecutorChoiceError, match=r"AVGEN_EXECUTOR='multi': expected one of events, single \(unset"):
+        ex.make_executor()
 
 
 @pytest.mark.parametrize("kind", ex.EXECUTORS)
