@@ -248,11 +248,11 @@ class MapFeed:
 class EpisodeGate:
     """Which episode a stamp belongs to, from the /avgen/episode statuses (ROS-free).
 
-    The simulator publishes its status first at an episode's first step, yet messages on
-    different topics arrive in no guaranteed order, so a node can hold the sensors of a new episode's first step
-    before it hears of the episode. Nodes whose state is per episode (the planner's waypoint, the
-    policy's GRU state) act on a stamp only when :meth:`known` says its episode is known. Without
-    statuses (a real robot, a bag without /avgen/episode) every stamp is known at once.
+    The simulator publishes its status first at an episode's first step, yet messages on different
+    topics arrive in no guaranteed order, so a node can hold the sensors of a new episode's first
+    step before it hears of the episode. Nodes whose state is per episode (the planner's waypoint,
+    the policy's GRU state) act on a stamp only when :meth:`known` says its episode is known.
+    Without statuses (a real robot, a bag without /avgen/episode) every stamp is known at once.
     """
 
     EPS = 1e-6  # s: the messages of one step carry equal stamps; this absorbs float rounding

@@ -1,12 +1,13 @@
 """Incompatible peers of a node's topics, found from the ROS graph on a timer.
 
 rclpy gives every publisher and subscription two event handlers by default (incompatible QoS,
-incompatible type), each a waitable that the executor adds to its wait set and checks on every
-wake-up. A node of the loop wakes several times per low-level step, so they cost it about a
-third of its executor's time (docs/performance.md). Our nodes create their entities without them
-and :class:`EndpointWatch` warns about the same faults instead, from the graph, when the number of
-peers on one of the node's topics changes: an endpoint whose QoS cannot match (a best-effort
-publisher for a reliable subscription, say) or whose type differs.
+incompatible type), each a waitable that rclpy's SingleThreadedExecutor adds to its wait set and
+checks on every wake-up. A node of the loop wakes several times per low-level step, so on that
+executor (``AVGEN_EXECUTOR=single``) they cost it about a third of its time (docs/performance.md).
+Our nodes create their entities without them and :class:`EndpointWatch` warns about the same
+faults instead, from the graph, when the number of peers on one of the node's topics changes: an
+endpoint whose QoS cannot match (a best-effort publisher for a reliable subscription, say) or
+whose type differs.
 """
 
 from __future__ import annotations
